@@ -21,6 +21,19 @@ from sb3_uam.envs.forecasting import EnvForecaster, resolve_forecaster
 from sb3_uam.envs.targets import TargetModelParams, TargetSwarm
 
 
+class UAMObservationSpace(spaces.Dict):
+    """The ``Dict`` observation space of ``UAM-v0``, carrying the airspace config it was built for.
+
+    Policies receive the environment's observation space, so a features extractor reads the geometry
+    constants (dt, horizon, radii, speeds) from ``airspace_config`` instead of guessing them; the config
+    travels with the space through vectorised environments and saved models.
+    """
+
+    def __init__(self, airspace_config: AirspaceConfig, spaces_dict: dict[str, spaces.Space]) -> None:
+        super().__init__(spaces_dict)
+        self.airspace_config = airspace_config
+
+
 class UAMEnv(gym.Env):
     """The urban-air-mobility collision-avoidance airspace.
 
@@ -47,7 +60,8 @@ class UAMEnv(gym.Env):
         self.target_params = TargetModelParams.from_config(cfg)
         n, K, T = cfg.n_sectors, cfg.max_tracks, cfg.history_length
         track_bound = np.float32(cfg.diagonal_m / cfg.tracking_radius + 1.0)
-        self.observation_space = spaces.Dict(
+        self.observation_space = UAMObservationSpace(
+            cfg,
             {
                 "ego": spaces.Box(np.array([-1, 0], np.float32), np.array([1, 1], np.float32), dtype=np.float32),
                 "goal": spaces.Box(np.array([-1, 0], np.float32), np.array([1, 1], np.float32), dtype=np.float32),
@@ -56,7 +70,7 @@ class UAMEnv(gym.Env):
                 "forecast_edge": spaces.Box(0.0, 1.0, (n,), np.float32),
                 "tracks": spaces.Box(-track_bound, track_bound, (K, T, 2), np.float32),
                 "track_mask": spaces.Box(0.0, 1.0, (K, T), np.float32),
-            }
+            },
         )
         self.action_space = spaces.Discrete(dynamics.N_ACTIONS)
         self._renderer = None
@@ -231,7 +245,8 @@ class UAMEnv(gym.Env):
             from sb3_uam.envs.rendering import AirspaceRenderer  # matplotlib only when drawing
 
             self._renderer = AirspaceRenderer(self.config, human=self.render_mode == "human")
-        return self._renderer.draw(self)
+        frame = self._renderer.draw(self)
+        return None if self.render_mode == "human" else frame
 
     def close(self) -> None:
         if self._renderer is not None:
