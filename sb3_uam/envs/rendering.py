@@ -35,11 +35,11 @@ class AirspaceRenderer:
         dpi = 80
         if human:
             plt.ion()
-            self.figure = plt.figure(figsize=(size_px[0] / dpi, size_px[1] / dpi), dpi=dpi)
+            self.figure = plt.figure(figsize=(size_px[0] / dpi, size_px[1] / dpi), dpi=dpi, layout="constrained")
         else:
             from matplotlib.figure import Figure
 
-            self.figure = Figure(figsize=(size_px[0] / dpi, size_px[1] / dpi), dpi=dpi)
+            self.figure = Figure(figsize=(size_px[0] / dpi, size_px[1] / dpi), dpi=dpi, layout="constrained")
             FigureCanvasAgg(self.figure)
         self.world_ax, self.local_ax = self.figure.subplots(1, 2)
 
