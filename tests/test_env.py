@@ -143,6 +143,17 @@ def test_step_info_contract_and_reward_is_sum_of_terms():
     assert terminated or truncated
 
 
+def test_reward_scale_multiplies_the_reward_but_not_the_terms():
+    plain, scaled = UAMEnv(), UAMEnv(reward_scale=0.01)
+    plain.reset(seed=5)
+    scaled.reset(seed=5)
+    for _ in range(20):
+        _, r1, *_, info1 = plain.step(4)
+        _, r2, *_, info2 = scaled.step(4)
+        assert info1["reward_terms"] == info2["reward_terms"]
+        assert r2 == pytest.approx(0.01 * r1)
+
+
 def test_observations_and_infos_are_fresh_objects():
     env = UAMEnv()
     first, info0 = env.reset(seed=0)
@@ -230,6 +241,7 @@ def test_extremes_run_without_nan(kwargs):
         ({"sense_boundary": "yes"}, "sense_boundary"),
         ({"uav_min_speed": 20}, "uav_min_speed"),
         ({"safe_distance": 1}, "safe_distance"),
+        ({"reward_scale": 0}, "reward_scale"),
         ({"reward_weights": {"crash": -1}}, "reward_weights.crash"),
         ({"reward_weights": {"bogus": 1}}, "reward weight"),
         ({"wingspan": 3}, "unknown airspace parameter"),

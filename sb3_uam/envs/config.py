@@ -70,6 +70,7 @@ class AirspaceConfig:
     start_clearance: float = 50.0  # [m] no target this close to the start at reset
     sense_boundary: bool = True  # the airspace edge counts as an obstacle in the sector states
     reward_weights: RewardWeights = field(default_factory=RewardWeights)
+    reward_scale: float = 1.0  # multiplies the returned reward (e.g. 0.01 for learning); info keeps paper units
 
     # ---- derived quantities -------------------------------------------------------------------------------
     @property
@@ -164,6 +165,7 @@ class AirspaceConfig:
         number("start_clearance", 0.0, self.airspace_size_m / 2)
         if not isinstance(self.sense_boundary, bool):
             raise ValueError(f"sense_boundary must be True or False, got {self.sense_boundary!r}")
+        number("reward_scale", 0.0, 1e6, lo_open=True)
         if not isinstance(self.reward_weights, RewardWeights):
             raise ValueError(f"reward_weights must be a RewardWeights, got {type(self.reward_weights).__name__}")
         self.reward_weights.validate()

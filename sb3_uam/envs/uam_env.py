@@ -178,7 +178,7 @@ class UAMEnv(gym.Env):
             )
         if self.render_mode == "human":
             self.render()
-        return obs, float(sum(terms.values())), terminated, truncated, info
+        return obs, cfg.reward_scale * float(sum(terms.values())), terminated, truncated, info
 
     def _checked_action(self, action: Any) -> int:
         """The action as an int, or a ValueError naming the allowed range."""
