@@ -1,0 +1,70 @@
+"""The paper's Tables 4, 5 and 6 on UAM-v0: trained agents beside the straight, planner and oracle baselines.
+
+1000 flight tests per row (seeds 0..999) at 80 targets/km^2, max speed 10 m/s, ``sense_boundary`` on (the default).
+Every forecaster is judged twice: inside the RL state (``NAME-fused``) and inside the planner (``planner:NAME``).
+Writes ``docs/results/ablation.json`` and the section ``ablation`` of ``docs/results.md``.
+
+    python examples/ablation.py --n 1000 --workers 2
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+
+from sb3_uam.agents import AGENTS
+from sb3_uam.evaluation import format_table, run_flights, summarise
+from sb3_uam.experiments import REPO_ROOT, trained_agents, write_section
+
+TABLES = {
+    "Table 6 (ablation)": ["d3qn-baseline", "glppm-forecast", "glppm-fused"],
+    "Table 4 (predictor architectures)": ["glppm-fused", "series2-fused", "parallel-fused", "lstm-fused", "mamba-fused"],
+    "Table 5 (predictors)": ["glppm-fused", "gru-fused", "imm-fused", "cv-fused"],
+}
+BASELINES = ["straight", "cv-planner", "planner:glppm", "planner:imm", "planner:lstm", "oracle"]
+
+
+def main(argv: list[str] | None = None) -> dict:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--n", type=int, default=1000)
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--workers", type=int, default=1)
+    parser.add_argument("--baselines", nargs="*", default=BASELINES)
+    args = parser.parse_args(argv)
+    agents = trained_agents()
+    missing = [name for name in AGENTS if name not in agents]
+    summaries: dict[str, dict] = {}
+    for name in [*agents, *args.baselines]:
+        policy = agents.get(name, name)
+        start = time.time()
+        try:
+            summaries[name] = summarise(run_flights(policy, args.n, args.seed, {}, workers=args.workers))
+        except ValueError as error:  # e.g. a planner whose forecaster has no weights shipped
+            print(f"skipping {name}: {error}", file=sys.stderr)
+            continue
+        summaries[name]["wall_s"] = time.time() - start
+        summaries[name]["policy"] = policy
+    command = f"python examples/ablation.py --n {args.n} --seed {args.seed} --workers {args.workers}"
+    lines = [
+        "## Ablation and predictor comparison (Tables 4, 5, 6)",
+        "",
+        f"{args.n} flight tests per row, seeds {args.seed}..{args.seed + args.n - 1}, 80 targets/km^2, max speed 10 m/s, "
+        f"`sense_boundary` on. Produced by `{command}`. Agents not trained yet: {', '.join(missing) or 'none'}.",
+    ]
+    for title, names in TABLES.items():
+        rows = {n: summaries[n] for n in names if n in summaries}
+        rows.update({b: summaries[b] for b in args.baselines if b in summaries})
+        lines += ["", f"### {title}", "", format_table(rows)]
+    write_section("ablation", "\n".join(lines))
+    out = REPO_ROOT / "docs" / "results" / "ablation.json"
+    out.parent.mkdir(parents=True, exist_ok=True)
+    result = {"n": args.n, "seed": args.seed, "missing_agents": missing, "policies": summaries}
+    out.write_text(json.dumps(result, indent=2))
+    print("\n".join(lines))
+    return result
+
+
+if __name__ == "__main__":
+    main()

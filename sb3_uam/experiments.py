@@ -1,0 +1,43 @@
+"""Shared plumbing of the experiment scripts in ``examples/``: which policies exist, and the results document.
+
+Each experiment writes JSON and replaces its own section of ``docs/results.md`` (between HTML comment markers),
+so scripts can be rerun in any order without clobbering each other.
+"""
+
+from __future__ import annotations
+
+import os
+import re
+from pathlib import Path
+
+from sb3_uam.agents import AGENTS
+from sb3_uam.pretrained import available
+
+REPO_ROOT = Path(__file__).resolve().parent.parent
+RESULTS_MD = REPO_ROOT / "docs" / "results.md"
+RUNS_DIR = Path(os.environ.get("SB3_UAM_RUNS", REPO_ROOT / "runs"))
+
+
+def agent_policy(name: str, runs_dir: Path = RUNS_DIR) -> str | None:
+    """The policy spec of a trained agent: the shipped one, else ``runs/NAME/best_model.zip``, else None."""
+    if name in available():
+        return f"pretrained:{name}"
+    best = Path(runs_dir) / name / "best_model.zip"
+    return str(best) if best.is_file() else None
+
+
+def trained_agents(names: tuple[str, ...] | list[str] = tuple(AGENTS), runs_dir: Path = RUNS_DIR) -> dict[str, str]:
+    """``{agent name: policy spec}`` for the agents that exist, in the given order."""
+    found = {name: agent_policy(name, runs_dir) for name in names}
+    return {name: spec for name, spec in found.items() if spec is not None}
+
+
+def write_section(key: str, markdown: str, path: Path = RESULTS_MD) -> None:
+    """Replace (or append) the section ``key`` of the results document."""
+    begin, end = f"<!-- begin {key} -->", f"<!-- end {key} -->"
+    block = f"{begin}\n{markdown.strip()}\n{end}"
+    text = path.read_text() if path.is_file() else "# Results\n\nEvery figure below comes from the command printed with it.\n"
+    pattern = re.compile(re.escape(begin) + ".*?" + re.escape(end), re.S)
+    text = pattern.sub(lambda _: block, text) if pattern.search(text) else text.rstrip() + "\n\n" + block + "\n"
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(text)
