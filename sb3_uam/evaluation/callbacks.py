@@ -45,6 +45,14 @@ class ValidationCallback(BaseCallback):
         self.best_model_path, self.log_path = best_model_path, log_path
         self.best_success = -1.0
         self._last_eval = 0
+        if log_path and os.path.isfile(log_path):  # a resumed run keeps the best it had found
+            with open(log_path) as f:
+                previous = [json.loads(line) for line in f if line.strip()]
+            if previous:
+                self.best_success = max(entry["success_rate"] for entry in previous)
+
+    def _on_training_start(self) -> None:
+        self._last_eval = self.num_timesteps  # a resumed run validates eval_freq steps after where it stands
 
     def _on_step(self) -> bool:
         if self.num_timesteps - self._last_eval >= self.eval_freq:

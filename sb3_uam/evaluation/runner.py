@@ -6,7 +6,10 @@ the same with any number of worker processes (each flight depends only on its se
 
 from __future__ import annotations
 
+import contextlib
 import multiprocessing
+import sys
+from collections.abc import Iterator
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import asdict, dataclass
 from typing import Any
@@ -61,6 +64,25 @@ def fly(policy: Any, env: UAMEnv, seed: int) -> FlightRecord:
     )
 
 
+@contextlib.contextmanager
+def torch_threads(n: int) -> Iterator[None]:
+    """Run torch on ``n`` intra-op threads inside the block (restored after).
+
+    Flight tests run the networks on batches of one observation, where extra threads only spin: on a busy
+    2-core machine two threads made a GLPPM planner step 70x slower than one.
+    """
+    torch = sys.modules.get("torch")
+    if torch is None:
+        yield
+        return
+    previous = torch.get_num_threads()
+    torch.set_num_threads(n)
+    try:
+        yield
+    finally:
+        torch.set_num_threads(previous)
+
+
 def _fly_chunk(policy_spec: str, seeds: list[int], env_kwargs: dict[str, Any], algo: str) -> list[FlightRecord]:
     import torch
 
@@ -93,19 +115,17 @@ def run_flights(
     seeds = list(range(seed, seed + n))
     bar = tqdm(total=n, desc=f"flights {policy if isinstance(policy, str) else type(policy).__name__}", disable=not progress)
     records: list[FlightRecord] = []
-    if not isinstance(policy, str):
-        if workers != 1:
-            raise ValueError("workers > 1 needs a policy name (it is rebuilt in each process), not an object")
-        env = UAMEnv(**env_kwargs)
-        for s in seeds:
-            records.append(fly(policy, env, s))
-            bar.update()
-    elif workers == 1:
-        env = UAMEnv(**env_kwargs)
-        flier = make_policy(policy, env, algo=algo)
-        for s in seeds:
-            records.append(fly(flier, env, s))
-            bar.update()
+    if workers == 1:
+        import torch  # noqa: F401  (so that torch_threads can pin it)
+
+        with torch_threads(1):
+            env = UAMEnv(**env_kwargs)
+            flier = make_policy(policy, env, algo=algo) if isinstance(policy, str) else policy
+            for s in seeds:
+                records.append(fly(flier, env, s))
+                bar.update()
+    elif not isinstance(policy, str):
+        raise ValueError("workers > 1 needs a policy name (it is rebuilt in each process), not an object")
     else:
         chunks = [list(c) for c in np.array_split(seeds, min(n, workers * 4)) if len(c)]
         context = multiprocessing.get_context("spawn")  # safe beside torch's threads
