@@ -66,3 +66,14 @@ def test_bad_cli_input_is_a_clear_error(capsys):
         parse_kwargs(["density=3"])
     with pytest.raises(ValueError, match="n must be"):
         run_flights("straight", 0)
+
+
+def test_a_model_is_refused_in_an_airspace_of_another_geometry():
+    from sb3_uam.d3qn import D3QN
+    from sb3_uam.envs.uam_env import UAMEnv
+    from sb3_uam.features import fused_policy_kwargs
+
+    model = D3QN("MultiInputPolicy", UAMEnv(), policy_kwargs=fused_policy_kwargs("cv", "fused", [8]), buffer_size=10, learning_starts=0)
+    assert len(run_flights(model, 1, 0, {"density": 20, "max_episode_steps": 5}, progress=False)) == 1  # density may vary
+    with pytest.raises(ValueError, match="trained with uav_speed_limit=10.0 but the environment has uav_speed_limit=15"):
+        run_flights(model, 1, 0, {"max_speed": 15}, progress=False)

@@ -36,6 +36,38 @@ def load_model(path: str, algo: str = "d3qn", env: gym.Env | None = None) -> Any
     return algorithm.load(path, env=None, device="cpu", custom_objects=custom)
 
 
+# What a trained agent's state depends on: flying it where any of these differ would feed it silently wrong features.
+GEOMETRY_FIELDS = (
+    "airspace_size_m",
+    "dt",
+    "forecast_horizon",
+    "history_length",
+    "max_tracks",
+    "perception_radius",
+    "tracking_radius",
+    "n_sectors",
+    "uav_speed_limit",
+)
+
+
+def check_policy_matches_env(policy: Any, env: gym.Env) -> None:
+    """Refuse to fly a trained model in an airspace whose state geometry differs from the one it was trained in.
+
+    Density, target speeds, intent mix and the reward may differ (that is what stress tests vary).
+    """
+    trained = getattr(getattr(policy, "observation_space", None), "airspace_config", None)
+    if trained is None:
+        return
+    flown = env.unwrapped.config
+    for name in GEOMETRY_FIELDS:
+        a, b = getattr(trained, name), getattr(flown, name)
+        if a != b:
+            raise ValueError(
+                f"the model was trained with {name}={a} but the environment has {name}={b}: its state would be "
+                f"computed with the wrong geometry; fly it with {name}={a} (vary density or target_max_speed instead)"
+            )
+
+
 def make_policy(spec: str, env: gym.Env, algo: str = "d3qn") -> Any:
     """The policy ``spec`` names, ready to fly ``env``: a controller, ``pretrained:NAME`` or a model zip path."""
     if is_controller_name(spec):
@@ -43,5 +75,8 @@ def make_policy(spec: str, env: gym.Env, algo: str = "d3qn") -> Any:
     if spec.startswith(PRETRAINED_PREFIX):
         from sb3_uam.pretrained import load_pretrained
 
-        return load_pretrained(spec[len(PRETRAINED_PREFIX) :])
-    return load_model(spec, algo=algo, env=env)
+        model = load_pretrained(spec[len(PRETRAINED_PREFIX) :])
+    else:
+        model = load_model(spec, algo=algo, env=env)
+    check_policy_matches_env(model, env)
+    return model

@@ -18,7 +18,7 @@ import numpy as np
 from tqdm.auto import tqdm
 
 from sb3_uam.envs.uam_env import UAMEnv
-from sb3_uam.evaluation.policies import make_policy
+from sb3_uam.evaluation.policies import check_policy_matches_env, make_policy
 
 EVALUATION_SEED = 0  # reported evaluations start here
 VALIDATION_SEED = 500_000  # agent selection and tuning use seeds from here
@@ -121,6 +121,7 @@ def run_flights(
         with torch_threads(1):
             env = UAMEnv(**env_kwargs)
             flier = make_policy(policy, env, algo=algo) if isinstance(policy, str) else policy
+            check_policy_matches_env(flier, env)
             for s in seeds:
                 records.append(fly(flier, env, s))
                 bar.update()
