@@ -140,7 +140,7 @@ def test_make_controller_rejects_unknown_names_and_planner_needs_a_forecaster():
 def test_controllers_fly_seeded_flights_deterministically(name):
     outcomes = []
     for _ in range(2):
-        env = UAMEnv(max_episode_steps=80)
+        env = UAMEnv(time_limit_steps=80)
         policy = make_controller(name, env)
         obs, _ = env.reset(seed=21)
         trace = []

@@ -127,7 +127,7 @@ def test_reset_respects_start_goal_and_clearance():
 
 
 def test_step_info_contract_and_reward_is_sum_of_terms():
-    env = UAMEnv(max_episode_steps=40)
+    env = UAMEnv(time_limit_steps=40)
     env.reset(seed=0)
     for _ in range(40):
         obs, reward, terminated, truncated, info = env.step(4)
@@ -139,7 +139,7 @@ def test_step_info_contract_and_reward_is_sum_of_terms():
             assert info["is_success"] == (info["outcome"] == "goal")
             assert truncated == (info["outcome"] == "timeout")
             break
-        assert "is_success" not in info
+        assert info["is_success"] is False and "outcome" not in info
     assert terminated or truncated
 
 
@@ -201,7 +201,7 @@ def test_goal_reached_mid_step_and_boundary_violation():
 
 
 def test_timeout_truncates_with_outcome():
-    env = UAMEnv(density=0, max_episode_steps=1)
+    env = UAMEnv(density=0, time_limit_steps=1)
     env.reset(seed=0)
     *_, terminated, truncated, info = env.step(4)
     assert truncated and not terminated and info["outcome"] == "timeout" and info["is_success"] is False
@@ -209,7 +209,7 @@ def test_timeout_truncates_with_outcome():
 
 @pytest.mark.parametrize(
     "kwargs",
-    [{"density": 0}, {"density": 300}, {"max_speed": 1, "uav_min_speed": 0.5}, {"max_speed": 30}, {"max_episode_steps": 1}],
+    [{"density": 0}, {"density": 300}, {"max_speed": 1, "uav_min_speed": 0.5}, {"max_speed": 30}, {"time_limit_steps": 1}],
 )
 def test_extremes_run_without_nan(kwargs):
     env = UAMEnv(**kwargs)
@@ -230,8 +230,8 @@ def test_extremes_run_without_nan(kwargs):
         ({"max_speed": 0}, "max_speed"),
         ({"max_speed": float("nan")}, "max_speed"),
         ({"dt": 0}, "dt"),
-        ({"max_episode_steps": 0}, "max_episode_steps"),
-        ({"max_episode_steps": 2.5}, "max_episode_steps"),
+        ({"time_limit_steps": 0}, "time_limit_steps"),
+        ({"time_limit_steps": 2.5}, "time_limit_steps"),
         ({"max_tracks": 0}, "max_tracks"),
         ({"history_length": 1}, "history_length"),
         ({"n_sectors": 0}, "n_sectors"),

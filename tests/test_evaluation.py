@@ -38,9 +38,9 @@ def test_summary_rates_times_and_ratios_use_successes_only():
 
 
 def test_flights_are_reproducible_and_the_same_on_several_workers():
-    one = run_flights("straight", 6, seed=100, env_kwargs={"max_episode_steps": 120}, progress=False)
-    again = run_flights("straight", 6, seed=100, env_kwargs={"max_episode_steps": 120}, progress=False)
-    two = run_flights("straight", 6, seed=100, env_kwargs={"max_episode_steps": 120}, workers=2, progress=False)
+    one = run_flights("straight", 6, seed=100, env_kwargs={"time_limit_steps": 120}, progress=False)
+    again = run_flights("straight", 6, seed=100, env_kwargs={"time_limit_steps": 120}, progress=False)
+    two = run_flights("straight", 6, seed=100, env_kwargs={"time_limit_steps": 120}, workers=2, progress=False)
     assert [r.to_dict() for r in one] == [r.to_dict() for r in again] == [r.to_dict() for r in two]
     assert [r.seed for r in one] == list(range(100, 106))
 
@@ -74,6 +74,6 @@ def test_a_model_is_refused_in_an_airspace_of_another_geometry():
     from sb3_uam.features import fused_policy_kwargs
 
     model = D3QN("MultiInputPolicy", UAMEnv(), policy_kwargs=fused_policy_kwargs("cv", "fused", [8]), buffer_size=10, learning_starts=0)
-    assert len(run_flights(model, 1, 0, {"density": 20, "max_episode_steps": 5}, progress=False)) == 1  # density may vary
+    assert len(run_flights(model, 1, 0, {"density": 20, "time_limit_steps": 5}, progress=False)) == 1  # density may vary
     with pytest.raises(ValueError, match="trained with uav_speed_limit=10.0 but the environment has uav_speed_limit=15"):
         run_flights(model, 1, 0, {"max_speed": 15}, progress=False)

@@ -23,7 +23,7 @@ from sb3_uam.features import (
     wrap_env_for,
 )
 
-SHORT = {"max_episode_steps": 40}  # short episodes: resets and terminal observations within a few hundred steps
+SHORT = {"time_limit_steps": 40}  # short episodes: resets and terminal observations within a few hundred steps
 
 
 def learned_forecaster() -> torch.nn.Module:
@@ -124,7 +124,7 @@ def test_fused_features_match_the_environments_forecast_sectors():
 
 
 def test_wrapper_space_and_terminal_observations():
-    venv = make_uam_vec_env(2, forecaster="cv", env_kwargs={"max_episode_steps": 3}, seed=0)
+    venv = make_uam_vec_env(2, forecaster="cv", env_kwargs={"time_limit_steps": 3}, seed=0)
     assert isinstance(venv, ForecastSectorsVecEnv)
     assert venv.observation_space[FORECAST_KEY] == spaces.Box(0.0, 1.0, (9,), np.float32)
     assert venv.observation_space.airspace_config == venv.venv.observation_space.airspace_config

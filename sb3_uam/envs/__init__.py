@@ -16,7 +16,7 @@ def register_envs() -> None:
         gymnasium.register(
             id=ENV_ID,
             entry_point="sb3_uam.envs.uam_env:UAMEnv",
-            max_episode_steps=None,  # the env truncates itself at max_episode_steps (a parameter)
+            max_episode_steps=None,  # the env truncates itself at time_limit_steps (a parameter, not a TimeLimit)
         )
 
 

@@ -46,7 +46,7 @@ class AirspaceConfig:
 
     airspace_size_m: float = 1000.0  # [m] side of the square airspace
     dt: float = 0.5  # [s] decision step
-    max_episode_steps: int = 600  # [steps] time limit, then truncated
+    time_limit_steps: int = 600  # [steps] time limit, then truncated
     max_speed: float = 10.0  # [m/s] shared by the UAV and the targets unless set apart
     uav_min_speed: float = 2.0  # [m/s]
     uav_max_speed: float | None = None  # [m/s] None: max_speed
@@ -122,7 +122,7 @@ class AirspaceConfig:
 
         number("airspace_size_m", 100.0, 100000.0)
         number("dt", 0.0, 10.0, lo_open=True)
-        integer("max_episode_steps", 1, 10_000_000)
+        integer("time_limit_steps", 1, 10_000_000)
         number("max_speed", 0.0, 100.0, lo_open=True)
         number("uav_min_speed", 0.0, 100.0)
         if self.uav_max_speed is not None:

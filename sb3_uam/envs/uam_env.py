@@ -137,7 +137,7 @@ class UAMEnv(gym.Env):
         first = min(times, key=times.get)  # ties go to the failure listed first
         outcome = first if math.isfinite(times[first]) else None
         terminated = outcome is not None
-        truncated = not terminated and self.steps >= cfg.max_episode_steps
+        truncated = not terminated and self.steps >= cfg.time_limit_steps
         if truncated:
             outcome = "timeout"
 
@@ -164,13 +164,13 @@ class UAMEnv(gym.Env):
             safe_distance_m=cfg.safe_distance,
         )
         info: dict[str, Any] = {
+            "is_success": outcome == "goal",  # on every step, so outer TimeLimit wrappers keep Monitor's key
             "min_separation": self.min_separation,
             "near_misses": self.near_misses,
             "reward_terms": terms,
         }
         if terminated or truncated:
             info.update(
-                is_success=outcome == "goal",
                 outcome=outcome,
                 time_s=self.elapsed_s,
                 path_length_m=self.path_length_m,
