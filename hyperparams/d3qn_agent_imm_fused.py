@@ -1,0 +1,5 @@
+# Predictors (Table 5): fused state with the imm forecaster in place of the GLPPM.
+# python -m sb3_uam.train --env UAM-v0 -conf d3qn_agent_imm_fused
+from sb3_uam.zoo.config import ablation
+
+hyperparams = ablation("imm-fused")
