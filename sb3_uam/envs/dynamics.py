@@ -14,6 +14,8 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
+from sb3_uam.envs.targets import wrap_scalar
+
 YAW_SIGNS = (1.0, 0.0, -1.0)  # left (counter-clockwise), straight, right
 ACCEL_SIGNS = (-1.0, 0.0, 1.0)  # decelerate, hold speed, accelerate
 N_ACTIONS = len(YAW_SIGNS) * len(ACCEL_SIGNS)
@@ -50,7 +52,7 @@ def apply_command(
     """Turn, change speed (clamped to [min_speed, max_speed]), then fly straight for ``dt``; return the start position."""
     start = state.position
     heading = state.heading + yaw_rate * dt
-    state.heading = (heading + math.pi) % (2.0 * math.pi) - math.pi
+    state.heading = wrap_scalar(heading)
     state.speed = min(max(state.speed + acceleration * dt, min_speed), max_speed)
     state.position = start + state.velocity * dt
     return start

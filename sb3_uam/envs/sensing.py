@@ -41,7 +41,8 @@ def _batched(x: Any, trailing: int) -> tuple[np.ndarray, tuple[int, ...]]:
     """``x`` as a contiguous float64 array with its leading dimensions flattened, and those dimensions."""
     array = _to_numpy(x)
     lead = array.shape[: array.ndim - trailing]
-    return np.ascontiguousarray(array.reshape((-1, *array.shape[array.ndim - trailing :])), dtype=np.float64), lead
+    flat = (int(np.prod(lead)), *array.shape[array.ndim - trailing :])  # not -1: zero targets must reshape too
+    return np.ascontiguousarray(array.reshape(flat), dtype=np.float64), lead
 
 
 # ---- compiled kernels: the one implementation of the geometry ------------------------------------------------

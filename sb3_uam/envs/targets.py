@@ -79,6 +79,13 @@ class TargetModelParams:
 
 
 @njit(cache=True)
+def wrap_scalar(angle: float) -> float:
+    """Wrap one angle [rad] to [-pi, pi) (compiled, callable from Python and from the kernels)."""
+    wrapped = (angle + math.pi) % (2.0 * math.pi) - math.pi
+    return wrapped - 2.0 * math.pi if wrapped >= math.pi else wrapped  # rounding can land on +pi exactly
+
+
+@njit(cache=True)
 def _advance_targets(
     position, heading, speed, mode, acceleration, yaw_rate, hold_left, waypoint, loiter_rate, uniforms, dt, constants
 ):  # fmt: skip
@@ -109,12 +116,12 @@ def _advance_targets(
         yaw = yaw_rate[i]
         if mode[i] == TRANSIT:
             error = math.atan2(waypoint[i, 1] - position[i, 1], waypoint[i, 0] - position[i, 0]) - heading[i]
-            error = (error + math.pi) % (2.0 * math.pi) - math.pi
+            error = wrap_scalar(error)
             yaw += min(max(transit_gain * error, -transit_max_yaw_rate), transit_max_yaw_rate)
         elif mode[i] == LOITER:
             yaw += loiter_rate[i]
         h = heading[i] + yaw * dt
-        heading[i] = (h + math.pi) % (2.0 * math.pi) - math.pi
+        heading[i] = wrap_scalar(h)
         speed[i] = min(max(speed[i] + acceleration[i] * dt, min_speed), max_speed)
         position[i, 0] += speed[i] * math.cos(heading[i]) * dt
         position[i, 1] += speed[i] * math.sin(heading[i]) * dt
@@ -126,8 +133,10 @@ def _advance_targets(
 
 
 def wrap_angle(angle: np.ndarray | float) -> np.ndarray | float:
-    """Wrap an angle [rad] to [-pi, pi)."""
-    return (angle + np.pi) % (2.0 * np.pi) - np.pi
+    """Wrap angles [rad] to [-pi, pi) (arrays; :func:`wrap_scalar` for one float)."""
+    wrapped = (np.asarray(angle) + np.pi) % (2.0 * np.pi) - np.pi
+    wrapped = np.where(wrapped >= np.pi, wrapped - 2.0 * np.pi, wrapped)  # rounding can land on +pi exactly
+    return float(wrapped) if wrapped.ndim == 0 else wrapped
 
 
 class TargetSwarm:
@@ -253,4 +262,5 @@ __all__ = [
     "TargetSwarm",
     "intent_mode_counts",
     "wrap_angle",
+    "wrap_scalar",
 ]

@@ -18,7 +18,7 @@ from gymnasium import spaces
 from sb3_uam.envs import dynamics, reward, sensing
 from sb3_uam.envs.config import AirspaceConfig, make_config
 from sb3_uam.envs.forecasting import EnvForecaster, resolve_forecaster
-from sb3_uam.envs.targets import TargetModelParams, TargetSwarm
+from sb3_uam.envs.targets import TargetModelParams, TargetSwarm, wrap_scalar
 
 
 class UAMObservationSpace(spaces.Dict):
@@ -205,7 +205,7 @@ class UAMEnv(gym.Env):
             self.history.newest, cfg.sense_boundary,
         )  # fmt: skip
         goal_dx, goal_dy = self.goal[0] - uav.position[0], self.goal[1] - uav.position[1]
-        goal_bearing = (math.atan2(goal_dy, goal_dx) - uav.heading + math.pi) % (2.0 * math.pi) - math.pi
+        goal_bearing = wrap_scalar(math.atan2(goal_dy, goal_dx) - uav.heading)
         self._goal_distance = math.hypot(goal_dx, goal_dy)
         last: dict[str, Any] = {
             "sectors": sectors,
