@@ -32,8 +32,11 @@ def load_model(path: str, algo: str = "d3qn", env: gym.Env | None = None) -> Any
     # buffer_size=1: a DQN-family model would otherwise allocate its full replay buffer just to fly
     from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
 
+    from sb3_uam import model_io
+
     custom = {"buffer_size": 1} if issubclass(algorithm, OffPolicyAlgorithm) else {}
-    return algorithm.load(path, env=None, device="cpu", custom_objects=custom)
+    # model_io turns a damaged or truncated zip into an error naming the file, not a traceback from inside pickle
+    return model_io.load_model(path, algorithm, env=None, device="cpu", custom_objects=custom)
 
 
 # What a trained agent's state depends on: flying it where any of these differ would feed it silently wrong features.
