@@ -16,14 +16,15 @@ import time
 
 from sb3_uam.agents import AGENTS
 from sb3_uam.evaluation import format_table, run_flights, summarise
-from sb3_uam.experiments import REPO_ROOT, trained_agents, write_section
+from sb3_uam.experiments import REPO_ROOT, RUNS_DIR, trained_agents, write_section
 
 TABLES = {
     "Table 6 (ablation)": ["d3qn-baseline", "glppm-forecast", "glppm-fused"],
     "Table 4 (predictor architectures)": ["glppm-fused", "series2-fused", "parallel-fused", "lstm-fused", "mamba-fused"],
     "Table 5 (predictors)": ["glppm-fused", "gru-fused", "imm-fused", "cv-fused"],
 }
-BASELINES = ["straight", "cv-planner", "planner:glppm", "planner:imm", "planner:lstm", "oracle"]
+BASELINES = ["straight", "cv-planner", "planner:glppm", "planner:imm", "oracle"]
+FLIGHTS = RUNS_DIR / "results" / "ablation_flights.json"  # every flight's record, for the significance test
 
 
 def main(argv: list[str] | None = None) -> dict:
@@ -32,20 +33,33 @@ def main(argv: list[str] | None = None) -> dict:
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--workers", type=int, default=1)
     parser.add_argument("--baselines", nargs="*", default=BASELINES)
+    parser.add_argument("--reuse", action="store_true", help="reuse rows of the same n and seed from an earlier run's JSON")
     args = parser.parse_args(argv)
     agents = trained_agents()
     missing = [name for name in AGENTS if name not in agents]
     summaries: dict[str, dict] = {}
+    out = REPO_ROOT / "docs" / "results" / "ablation.json"
+    earlier = json.loads(out.read_text()) if args.reuse and out.is_file() else {}
+    if earlier.get("n") != args.n or earlier.get("seed") != args.seed:
+        earlier = {}
+    flights = json.loads(FLIGHTS.read_text())["outcomes"] if earlier and FLIGHTS.is_file() else {}
     for name in [*agents, *args.baselines]:
         policy = agents.get(name, name)
+        if name in earlier.get("policies", {}) and earlier["policies"][name].get("policy") == policy:
+            summaries[name] = earlier["policies"][name]
+            continue
         start = time.time()
         try:
-            summaries[name] = summarise(run_flights(policy, args.n, args.seed, {}, workers=args.workers))
+            records = run_flights(policy, args.n, args.seed, {}, workers=args.workers)
         except ValueError as error:  # e.g. a planner whose forecaster has no weights shipped
             print(f"skipping {name}: {error}", file=sys.stderr)
             continue
+        flights[name] = [r.outcome for r in records]
+        summaries[name] = summarise(records)
         summaries[name]["wall_s"] = time.time() - start
         summaries[name]["policy"] = policy
+        FLIGHTS.parent.mkdir(parents=True, exist_ok=True)
+        FLIGHTS.write_text(json.dumps({"n": args.n, "seed": args.seed, "outcomes": flights}))
     command = f"python examples/ablation.py --n {args.n} --seed {args.seed} --workers {args.workers}"
     lines = [
         "## Ablation and predictor comparison (Tables 4, 5, 6)",
@@ -58,7 +72,6 @@ def main(argv: list[str] | None = None) -> dict:
         rows.update({b: summaries[b] for b in args.baselines if b in summaries})
         lines += ["", f"### {title}", "", format_table(rows)]
     write_section("ablation", "\n".join(lines))
-    out = REPO_ROOT / "docs" / "results" / "ablation.json"
     out.parent.mkdir(parents=True, exist_ok=True)
     result = {"n": args.n, "seed": args.seed, "missing_agents": missing, "policies": summaries}
     out.write_text(json.dumps(result, indent=2))

@@ -21,12 +21,23 @@ import numpy as np  # noqa: E402
 from scipy.stats import mannwhitneyu  # noqa: E402
 
 from sb3_uam.evaluation import run_flights  # noqa: E402
-from sb3_uam.experiments import REPO_ROOT, agent_policy, write_section  # noqa: E402
+from sb3_uam.experiments import REPO_ROOT, RUNS_DIR, agent_policy, write_section  # noqa: E402
+
+FLIGHTS = RUNS_DIR / "results" / "ablation_flights.json"  # written by examples/ablation.py
 
 
-def sample_success_rates(policy: str, samples: int, flights: int, seed: int, workers: int) -> list[float]:
-    records = run_flights(policy, samples * flights, seed, {}, workers=workers)
-    success = np.array([r.outcome == "goal" for r in records], dtype=float).reshape(samples, flights)
+def sample_success_rates(name: str, policy: str, samples: int, flights: int, seed: int, workers: int) -> list[float]:
+    """Success rate of each sample; flights the ablation already flew on the same seeds are reused, not flown again."""
+    needed = samples * flights
+    outcomes: list[str] = []
+    if FLIGHTS.is_file():
+        stored = json.loads(FLIGHTS.read_text())
+        if stored.get("seed") == seed:
+            outcomes = stored["outcomes"].get(name, [])[:needed]
+    if len(outcomes) < needed:
+        records = run_flights(policy, needed - len(outcomes), seed + len(outcomes), {}, workers=workers)
+        outcomes = outcomes + [r.outcome for r in records]
+    success = np.array([o == "goal" for o in outcomes], dtype=float).reshape(samples, flights)
     return success.mean(axis=1).tolist()
 
 
@@ -43,7 +54,7 @@ def main(argv: list[str] | None = None) -> dict:
     for name in (args.method, args.baseline):
         specs[name] = agent_policy(name) or name  # an agent if trained, else a controller name
     rates = {
-        name: sample_success_rates(spec, args.samples, args.flights, args.seed, args.workers) for name, spec in specs.items()
+        name: sample_success_rates(name, spec, args.samples, args.flights, args.seed, args.workers) for name, spec in specs.items()
     }
     test = mannwhitneyu(rates[args.method], rates[args.baseline], alternative="two-sided")
     result = {
