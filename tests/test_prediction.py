@@ -202,3 +202,10 @@ def test_env_forecaster_inside_env():
         if terminated or truncated:
             break
     env.close()
+
+
+@pytest.mark.parametrize("name", ["glppm", "parallel", "mamba"])
+def test_last_position_scan_matches_the_full_mamba_forward(name):
+    model = load_forecaster(name)
+    x = torch.randn(7, 20, model.gab.config.d_model)
+    torch.testing.assert_close(model.gab.forward_last(x), model.gab(x)[:, -1], atol=1e-5, rtol=1e-5)

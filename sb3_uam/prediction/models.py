@@ -23,6 +23,7 @@ from typing import Any
 import torch
 from mambapy.mamba import MambaConfig, ResidualBlock, RMSNorm
 from torch import nn
+from torch.nn import functional as F
 
 from sb3_uam.prediction.base import Forecaster, ForecastSpec, last_observed
 
@@ -56,6 +57,32 @@ class GlobalAssociationBlock(nn.Module):
         for layer in self.layers:
             x = layer(x)
         return self.norm(x)
+
+    def forward_last(self, x: torch.Tensor) -> torch.Tensor:
+        """``forward(x)[:, -1]``, computing the last block at the final position only: (B, L, d) -> (B, d).
+
+        The selective scan's final state has a closed form, ``h_L = sum_t exp(A (S_L - S_t)) delta_t B_t x_t`` with
+        ``S_t`` the cumulative step sizes, so no step-by-step loop runs; this is what the forecasters read, and it
+        is the bulk of their cost on a CPU. Matches the full forward to float rounding (tested).
+        """
+        for layer in self.layers[:-1]:
+            x = layer(x)
+        block = self.layers[-1]
+        mixer = block.mixer
+        length = x.shape[1]
+        xs, z = mixer.in_proj(block.norm(x)).chunk(2, dim=-1)
+        xs = F.silu(mixer.conv1d(xs.transpose(1, 2))[:, :, :length].transpose(1, 2))  # (B, L, ED)
+        a = -torch.exp(mixer.A_log.float())  # (ED, N)
+        cfg = mixer.config
+        delta, b, c = torch.split(mixer.x_proj(xs), [cfg.dt_rank, cfg.d_state, cfg.d_state], dim=-1)
+        delta, b, c = mixer._apply_layernorms(delta, b, c)
+        delta = F.softplus(delta @ mixer.dt_proj.weight.T + mixer.dt_proj.bias)  # (B, L, ED)
+        cumulative = delta.cumsum(1)
+        decay = torch.exp((cumulative[:, -1:] - cumulative).unsqueeze(-1) * a)  # (B, L, ED, N)
+        state = (decay * (delta * xs).unsqueeze(-1) * b.unsqueeze(2)).sum(1)  # (B, ED, N)
+        y = (state @ c[:, -1].unsqueeze(-1)).squeeze(-1) + mixer.D.float() * xs[:, -1]
+        out = mixer.out_proj(y * F.silu(z[:, -1])) + x[:, -1]
+        return self.norm(out)
 
 
 class LearnedForecaster(Forecaster):
@@ -128,8 +155,7 @@ class GLPPM(LearnedForecaster):
 
     def _encode(self, features: torch.Tensor) -> torch.Tensor:
         local, _ = self.leb(features)
-        glob = self.gab(self.bridge(local))
-        return torch.cat([glob[:, -1], local[:, -1]], -1)
+        return torch.cat([self.gab.forward_last(self.bridge(local)), local[:, -1]], -1)
 
 
 class Series2(LearnedForecaster):
@@ -168,8 +194,7 @@ class Parallel(LearnedForecaster):
 
     def _encode(self, features: torch.Tensor) -> torch.Tensor:
         local, _ = self.leb(features)
-        glob = self.gab(self.embed(features))
-        return self.fuse(torch.cat([local[:, -1], glob[:, -1]], -1))
+        return self.fuse(torch.cat([local[:, -1], self.gab.forward_last(self.embed(features))], -1))
 
 
 class LSTMForecaster(LearnedForecaster):
@@ -209,7 +234,7 @@ class MambaForecaster(LearnedForecaster):
         return d_model
 
     def _encode(self, features: torch.Tensor) -> torch.Tensor:
-        return self.gab(self.embed(features))[:, -1]
+        return self.gab.forward_last(self.embed(features))
 
 
 LEARNED_CLASSES: dict[str, type[LearnedForecaster]] = {
