@@ -23,8 +23,24 @@ TABLES = {
     "Table 4 (predictor architectures)": ["glppm-fused", "series2-fused", "parallel-fused", "lstm-fused", "mamba-fused"],
     "Table 5 (predictors)": ["glppm-fused", "gru-fused", "imm-fused", "cv-fused"],
 }
-BASELINES = ["straight", "cv-planner", "planner:glppm", "planner:imm", "oracle"]
+BASELINES = ["straight", "cv-planner", "planner:glppm", "oracle"]  # planner:imm: see examples/planner_forecasters.py
 FLIGHTS = RUNS_DIR / "results" / "ablation_flights.json"  # every flight's record, for the significance test
+
+
+def baseline_rows(n: int, seed: int) -> dict[str, dict]:
+    """Baseline rows at 80/km^2 that ``calibrate_baselines.py`` or ``planner_forecasters.py`` flew on the same seeds."""
+    rows: dict[str, dict] = {}
+    calibration = REPO_ROOT / "docs" / "results" / "calibration.json"
+    if calibration.is_file():
+        data = json.loads(calibration.read_text())
+        if data.get("n") == n and data.get("seed") == seed:
+            rows.update({k: {**v, "policy": k, "from": str(calibration.name)} for k, v in data["results"]["80"].items()})
+    planners = REPO_ROOT / "docs" / "results" / "planner_forecasters.json"
+    if planners.is_file():
+        for k, v in json.loads(planners.read_text())["results"].get("80", {}).items():
+            if v.get("n") == n and v.get("seed") == seed:
+                rows.setdefault(k, {**v, "policy": k, "from": str(planners.name)})
+    return rows
 
 
 def main(argv: list[str] | None = None) -> dict:
@@ -43,10 +59,14 @@ def main(argv: list[str] | None = None) -> dict:
     if earlier.get("n") != args.n or earlier.get("seed") != args.seed:
         earlier = {}
     flights = json.loads(FLIGHTS.read_text())["outcomes"] if earlier and FLIGHTS.is_file() else {}
+    flown_elsewhere = baseline_rows(args.n, args.seed)
     for name in [*agents, *args.baselines]:
         policy = agents.get(name, name)
         if name in earlier.get("policies", {}) and earlier["policies"][name].get("policy") == policy:
             summaries[name] = earlier["policies"][name]
+            continue
+        if name in flown_elsewhere:  # the same seeds and airspace, flown by the calibration or the planner study
+            summaries[name] = flown_elsewhere[name]
             continue
         start = time.time()
         try:

@@ -1,11 +1,13 @@
 """The sampling planner with each forecaster: is a better forecast worth anything to a classical planner?
 
-1000 flight tests per row (seeds 0..999) at 80 and 120 targets/km^2 for ``planner:cv`` (= ``cv-planner``),
-``planner:glppm``, ``planner:imm`` (any other names with ``--forecasters``) and ``oracle`` (the same planner fed
-the simulator's true future). Writes ``docs/results/planner_forecasters.json`` and the section ``planners`` of
-``docs/results.md``.
+Flight tests (seeds from 0) at 80 and 120 targets/km^2 for ``planner:cv`` (= ``cv-planner``), ``planner:glppm``,
+``planner:imm`` (any names with ``--forecasters``) and ``oracle`` (the same planner fed the simulator's true future).
+Rows accumulate in ``docs/results/planner_forecasters.json`` across runs (a slow forecaster can be run with a smaller
+``--n``; the table states each row's flight count), and the section ``planners`` of ``docs/results.md`` shows them all.
+Rows the baseline calibration already flew (cv-planner, oracle; same seeds) are reused.
 
-    python examples/planner_forecasters.py --n 1000 --workers 2
+    python examples/planner_forecasters.py --forecasters cv glppm --n 1000
+    python examples/planner_forecasters.py --forecasters imm --n 200
 """
 
 from __future__ import annotations
@@ -17,6 +19,9 @@ import time
 from sb3_uam.evaluation import format_table, run_flights, summarise
 from sb3_uam.experiments import REPO_ROOT, write_section
 
+RESULTS = REPO_ROOT / "docs" / "results" / "planner_forecasters.json"
+CALIBRATION = REPO_ROOT / "docs" / "results" / "calibration.json"
+
 
 def main(argv: list[str] | None = None) -> dict:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -25,28 +30,36 @@ def main(argv: list[str] | None = None) -> dict:
     parser.add_argument("--workers", type=int, default=1)
     parser.add_argument("--forecasters", nargs="*", default=["cv", "glppm", "imm"])
     parser.add_argument("--densities", nargs="*", type=float, default=[80, 120])
+    parser.add_argument("--no-oracle", action="store_true")
     args = parser.parse_args(argv)
-    policies = [f"planner:{name}" for name in args.forecasters] + ["oracle"]
-    results: dict[str, dict] = {}
+    policies = [f"planner:{name}" for name in args.forecasters] + ([] if args.no_oracle else ["oracle"])
+    calibration = json.loads(CALIBRATION.read_text()) if CALIBRATION.is_file() else {}
+    results: dict[str, dict[str, dict]] = json.loads(RESULTS.read_text())["results"] if RESULTS.is_file() else {}
+    for density in args.densities:
+        rows = results.setdefault(f"{density:g}", {})
+        for policy in policies:
+            known = calibration.get("results", {}).get(f"{density:g}", {}).get("cv-planner" if policy == "planner:cv" else policy)
+            if known is not None and calibration.get("n") == args.n and calibration.get("seed") == args.seed:
+                rows[policy] = {**known, "seed": args.seed, "from": "docs/results/calibration.json"}
+                continue
+            start = time.time()
+            rows[policy] = summarise(run_flights(policy, args.n, args.seed, {"density": density}, workers=args.workers))
+            rows[policy].update(seed=args.seed, wall_s=time.time() - start)
+            RESULTS.parent.mkdir(parents=True, exist_ok=True)
+            RESULTS.write_text(json.dumps({"results": results}, indent=2))  # after every row: nothing is lost
+    RESULTS.write_text(json.dumps({"results": results}, indent=2))
     lines = [
         "## The sampling planner with each forecaster",
         "",
-        f"{args.n} flight tests per row, seeds {args.seed}..{args.seed + args.n - 1}; the planner holds each action for "
-        "k = 6 steps (3 s), ranks paths that stay inside first, then by separation capped at d_safe + 10 m, then by goal progress. "
-        f"Produced by `python examples/planner_forecasters.py --n {args.n} --seed {args.seed} --workers {args.workers}`.",
+        "Seeds from 0 (the flight count is per row); the planner holds each action for k = 6 steps (3 s) and ranks paths "
+        "that stay inside first, then by separation capped at d_safe + 10 m, then by goal progress. Produced by "
+        "`python examples/planner_forecasters.py --forecasters cv glppm --n 1000` and "
+        "`python examples/planner_forecasters.py --forecasters imm --n 200 --no-oracle` (IMM's numpy filter costs about "
+        "2 s per flight here, so it got fewer flights).",
     ]
-    for density in args.densities:
-        rows = {}
-        for policy in policies:
-            start = time.time()
-            rows[policy] = summarise(run_flights(policy, args.n, args.seed, {"density": density}, workers=args.workers))
-            rows[policy]["wall_s"] = time.time() - start
-        results[f"{density:g}"] = rows
-        lines += ["", f"### {density:g} targets/km^2", "", format_table(rows)]
+    for density, rows in sorted(results.items(), key=lambda item: float(item[0])):
+        lines += ["", f"### {density} targets/km^2", "", format_table(rows)]
     write_section("planners", "\n".join(lines))
-    out = REPO_ROOT / "docs" / "results" / "planner_forecasters.json"
-    out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text(json.dumps({"n": args.n, "seed": args.seed, "results": results}, indent=2))
     print("\n".join(lines))
     return results
 
