@@ -16,8 +16,6 @@ observation's tracks); the oracle is the same planner fed the simulator's true f
 
 from __future__ import annotations
 
-from typing import Any
-
 import gymnasium as gym
 import numpy as np
 
@@ -150,11 +148,3 @@ class SamplingPlanner(Controller):
         order = np.lexsort((score["goal_progress_m"], safety, score["exit_step"]))
         return int(order[-1])
 
-
-def planner_description(planner: SamplingPlanner) -> dict[str, Any]:
-    """The planner's documented parameters, for result files."""
-    return {
-        "forecaster": planner.forecaster_name,
-        "horizon_steps": planner.horizon,
-        "separation_cap_m": planner.separation_cap_m,
-    }

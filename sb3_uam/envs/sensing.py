@@ -209,16 +209,6 @@ def _forecast_state_kernel(forecast_xy, scale, uav_velocity, lead_time, heading,
 
 
 # ---- public geometry (NumPy or torch in, the same kind out) --------------------------------------------------
-def relative_bearing(rel_xy: Any, heading: Any) -> Any:
-    """Bearing [rad] in [0, 2 pi) of world-frame offsets ``rel_xy`` (..., M, 2), counter-clockwise from the nose.
-
-    :param heading: (...,) UAV heading [rad], world frame
-    """
-    rel, heading_np = _to_numpy(rel_xy), _to_numpy(heading)
-    bearing = np.arctan2(rel[..., 1], rel[..., 0]) - np.asarray(heading_np)[..., None]
-    return _like(bearing % TWO_PI, rel_xy)
-
-
 def sector_index(rel_xy: Any, heading: Any, n_sectors: int = 9) -> Any:
     """0-based sector of each offset (..., M, 2) seen from a UAV with ``heading`` (...,)."""
     rel, lead = _batched(rel_xy, 2)
@@ -244,21 +234,6 @@ def sector_distances(rel_xy: Any, valid: Any, heading: Any, radius: float, n_sec
     h = np.ascontiguousarray(np.broadcast_to(_to_numpy(heading), lead).reshape(-1), dtype=np.float64)
     out = _sector_distances_kernel(rel, ok, h, float(radius), int(n_sectors))
     return _like(out.reshape((*lead, n_sectors)), rel_xy)
-
-
-def sector_distances_from(rel_xy: np.ndarray, heading: float, radius: float, n_sectors: int = 9) -> np.ndarray:
-    """:func:`sector_distances` for one UAV and all-valid float64 offsets (M, 2): the environment's hot path."""
-    rel = rel_xy[None]
-    return _sector_distances_kernel(rel, np.ones(rel.shape[:2], np.bool_), np.array([heading]), float(radius), n_sectors)[0]
-
-
-def edge_distances_from(
-    positions: np.ndarray, heading: float, airspace_size_m: float, radius: float, n_sectors: int = 9
-) -> np.ndarray:
-    """:func:`edge_distances` of float64 positions (P, 2) sharing one heading: the environment's hot path."""
-    return _edge_distances_kernel(
-        positions, np.full(positions.shape[0], heading), float(airspace_size_m), float(radius), n_sectors
-    )
 
 
 def bisector_angles(heading: Any, n_sectors: int = 9) -> Any:

@@ -248,11 +248,6 @@ class TargetSwarm:
         return copy.deepcopy(self)
 
 
-def intent_mode_counts(modes: np.ndarray) -> dict[str, int]:
-    """How many targets fly each intent mode (for summaries)."""
-    return {name: int((modes == i).sum()) for i, name in enumerate(INTENT_NAMES)}
-
-
 __all__ = [
     "INTENT_NAMES",
     "LOITER",
@@ -260,7 +255,6 @@ __all__ = [
     "WANDER",
     "TargetModelParams",
     "TargetSwarm",
-    "intent_mode_counts",
     "wrap_angle",
     "wrap_scalar",
 ]
