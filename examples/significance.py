@@ -19,25 +19,44 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from scipy.stats import mannwhitneyu  # noqa: E402
+from tqdm import tqdm  # noqa: E402
 
 from sb3_uam.evaluation import run_flights  # noqa: E402
 from sb3_uam.experiments import REPO_ROOT, RUNS_DIR, agent_policy, write_section  # noqa: E402
 
 FLIGHTS = RUNS_DIR / "results" / "ablation_flights.json"  # written by examples/ablation.py
+CACHE = RUNS_DIR / "results" / "significance_flights.json"  # this script's own flights, kept as it goes
 
 
-def sample_success_rates(name: str, policy: str, samples: int, flights: int, seed: int, workers: int) -> list[float]:
-    """Success rate of each sample; flights the ablation already flew on the same seeds are reused, not flown again."""
+def sample_success_rates(
+    name: str, policy: str, samples: int, flights: int, seed: int, workers: int, chunk: int = 500
+) -> list[float]:
+    """Success rate of each sample; flights already flown on the same seeds (by the ablation, or by an earlier,
+    interrupted run of this script: outcomes are kept in ``runs/results/significance_flights.json`` after every
+    ``chunk`` flights) are reused, not flown again."""
     needed = samples * flights
     outcomes: list[str] = []
-    if FLIGHTS.is_file():
-        stored = json.loads(FLIGHTS.read_text())
-        if stored.get("seed") == seed:
-            outcomes = stored["outcomes"].get(name, [])[:needed]
-    if len(outcomes) < needed:
-        records = run_flights(policy, needed - len(outcomes), seed + len(outcomes), {}, workers=workers)
-        outcomes = outcomes + [r.outcome for r in records]
-    success = np.array([o == "goal" for o in outcomes], dtype=float).reshape(samples, flights)
+    for store in (FLIGHTS, CACHE):
+        if store.is_file():
+            stored = json.loads(store.read_text())
+            more = stored["outcomes"].get(name, []) if stored.get("seed") == seed else []
+            if len(more) > len(outcomes):
+                outcomes = more
+    cache = json.loads(CACHE.read_text()) if CACHE.is_file() else {}
+    if cache.get("seed") != seed:
+        cache = {"seed": seed, "outcomes": {}}
+    with tqdm(total=needed, initial=min(len(outcomes), needed), desc=f"{name} flights") as bar:
+        while len(outcomes) < needed:
+            n = min(chunk, needed - len(outcomes))
+            records = run_flights(policy, n, seed + len(outcomes), {}, workers=workers, progress=False)
+            outcomes = outcomes + [r.outcome for r in records]
+            cache["outcomes"][name] = outcomes
+            CACHE.parent.mkdir(parents=True, exist_ok=True)
+            tmp = CACHE.with_suffix(".tmp")
+            tmp.write_text(json.dumps(cache))
+            tmp.replace(CACHE)  # atomic: an interrupted run resumes from the last chunk
+            bar.update(n)
+    success = np.array([o == "goal" for o in outcomes[:needed]], dtype=float).reshape(samples, flights)
     return success.mean(axis=1).tolist()
 
 

@@ -209,3 +209,18 @@ def test_last_position_scan_matches_the_full_mamba_forward(name):
     model = load_forecaster(name)
     x = torch.randn(7, 20, model.gab.config.d_model)
     torch.testing.assert_close(model.gab.forward_last(x), model.gab(x)[:, -1], atol=1e-5, rtol=1e-5)
+
+
+def test_last_position_scan_gradients_match_the_full_forward():
+    """Training runs through ``forward_last``: its gradients must be the full forward's."""
+    model = load_forecaster("glppm")
+    for p in model.parameters():
+        p.requires_grad_(True)
+    x = torch.randn(5, 20, model.gab.config.d_model)
+    grads = []
+    for forward in (model.gab.forward_last, lambda v: model.gab(v)[:, -1]):
+        model.zero_grad()
+        forward(x).square().sum().backward()
+        grads.append([p.grad.clone() for p in model.gab.parameters()])
+    for fast, full in zip(*grads):
+        torch.testing.assert_close(fast, full, atol=1e-4, rtol=1e-4)

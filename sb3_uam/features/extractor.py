@@ -17,6 +17,7 @@ from dataclasses import dataclass
 from typing import Any
 
 import gymnasium as gym
+import numpy as np
 import torch
 from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
 from torch import nn
@@ -147,13 +148,17 @@ def resolve_forecaster(forecaster: str | nn.Module | None, geometry: SectorGeome
 
 def compute_forecast_sectors(
     forecaster: nn.Module,
-    ego: torch.Tensor,
-    tracks: torch.Tensor,
-    track_mask: torch.Tensor,
-    forecast_edge: torch.Tensor,
+    ego: torch.Tensor | np.ndarray,
+    tracks: torch.Tensor | np.ndarray,
+    track_mask: torch.Tensor | np.ndarray,
+    forecast_edge: torch.Tensor | np.ndarray,
     geometry: SectorGeometry,
-) -> torch.Tensor:
+) -> torch.Tensor | np.ndarray:
     """The forecast sector state of a batch of observations, running ``forecaster`` once on its valid tracks only.
+
+    Takes NumPy arrays (the vec-env wrapper, once per step) or tensors (the extractor, on any device); the
+    bookkeeping around the forecaster runs in NumPy either way, because the sector geometry is a compiled NumPy
+    kernel and the batches are small.
 
     Args:
         forecaster: ``(M, T, 2), (M, T) -> (M, k, 2)`` in the observation's unit.
@@ -162,30 +167,42 @@ def compute_forecast_sectors(
         forecast_edge: (B, n) edge distances from the UAV's extrapolated position.
 
     Returns:
-        (B, n) float32 on ``ego``'s device: per sector the nearer of the nearest forecast target at t+k (relative
-        to the UAV's constant-velocity position at t+k, current body frame) and ``forecast_edge``, / perception radius.
+        (B, n) float32, a tensor on ``ego``'s device for tensor input, else an array: per sector the nearer of the
+        nearest forecast target at t+k (relative to the UAV's constant-velocity position at t+k, current body frame)
+        and ``forecast_edge``, / perception radius.
     """
-    valid = (track_mask > 0.5).any(-1)  # (B, K): rows holding any observation
-    final = torch.zeros(tracks.shape[:-2] + (2,), dtype=torch.float64, device=tracks.device)
-    with torch.no_grad():
-        rows = valid.nonzero(as_tuple=True)
-        if rows[0].numel() > 0:
-            forecast = forecaster(tracks[rows], track_mask[rows])  # (M, k, 2): one call for the whole batch
-            final[rows] = forecast[:, -1].to(torch.float64)
-        heading = ego[:, 0].to(torch.float64) * math.pi
-        speed = ego[:, 1].to(torch.float64) * geometry.uav_speed_limit
-        velocity = torch.stack([speed * torch.cos(heading), speed * torch.sin(heading)], -1)
-        sectors = forecast_sector_distances(
-            final * geometry.tracking_radius,
-            valid,
-            heading,
-            velocity,
-            geometry.lead_time_s,
-            geometry.perception_radius,
-            geometry.n_sectors,
-            forecast_edge.to(torch.float64),
-        )
-    return sectors.to(torch.float32)
+    ego_np, tracks_np, mask_np, edge_np = (_as_numpy(x) for x in (ego, tracks, track_mask, forecast_edge))
+    observed = mask_np > 0.5
+    valid = observed.any(-1)  # (B, K): rows holding any observation
+    final = np.zeros(tracks_np.shape[:-2] + (2,), dtype=np.float64)
+    if valid.any():
+        rows = valid.nonzero()
+        with torch.no_grad():  # one call for the whole batch
+            forecast = forecaster(
+                torch.from_numpy(np.ascontiguousarray(tracks_np[rows], dtype=np.float32)),
+                torch.from_numpy(np.ascontiguousarray(observed[rows], dtype=np.float32)),
+            )
+        final[rows] = forecast[:, -1].numpy()
+    heading = ego_np[:, 0].astype(np.float64) * math.pi
+    speed = ego_np[:, 1].astype(np.float64) * geometry.uav_speed_limit
+    velocity = np.stack([speed * np.cos(heading), speed * np.sin(heading)], -1)
+    sectors = forecast_sector_distances(
+        final * geometry.tracking_radius,
+        valid,
+        heading,
+        velocity,
+        geometry.lead_time_s,
+        geometry.perception_radius,
+        geometry.n_sectors,
+        edge_np.astype(np.float64),
+    ).astype(np.float32)
+    if isinstance(ego, torch.Tensor):
+        return torch.from_numpy(sectors).to(ego.device)
+    return sectors
+
+
+def _as_numpy(x: torch.Tensor | np.ndarray) -> np.ndarray:
+    return x.detach().cpu().numpy() if isinstance(x, torch.Tensor) else np.asarray(x)
 
 
 class FusedSectorExtractor(BaseFeaturesExtractor):

@@ -94,10 +94,9 @@ class ForecastSectorsVecEnv(VecEnvWrapper):
         super().__init__(venv, observation_space=observation_space)
 
     def _forecast(self, batch: dict[str, np.ndarray]) -> np.ndarray:
-        tensors = {key: torch.from_numpy(np.asarray(batch[key], dtype=np.float32)) for key in _INPUT_KEYS}
         # no TorchScript re-optimisation per new batch size (the batch changes every step); the trace alone saves the dispatch
         with torch.jit.optimized_execution(False):
-            return compute_forecast_sectors(self._run_forecaster, **tensors, geometry=self.geometry).numpy()
+            return compute_forecast_sectors(self._run_forecaster, **{key: batch[key] for key in _INPUT_KEYS}, geometry=self.geometry)
 
     def reset(self) -> dict[str, np.ndarray]:
         obs = self.venv.reset()

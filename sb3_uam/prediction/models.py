@@ -63,26 +63,44 @@ class GlobalAssociationBlock(nn.Module):
 
         The selective scan's final state has a closed form, ``h_L = sum_t exp(A (S_L - S_t)) delta_t B_t x_t`` with
         ``S_t`` the cumulative step sizes, so no step-by-step loop runs; this is what the forecasters read, and it
-        is the bulk of their cost on a CPU. Matches the full forward to float rounding (tested).
+        is the bulk of their cost on a CPU. The (B, L, N, ED) tensors keep ED innermost (PyTorch's CPU kernels
+        broadcast slowly along the innermost axis) and the short causal depthwise convolution is K shifted
+        multiply-adds (cheaper than a oneDNN call at these sizes). Matches the full forward to float rounding (tested).
         """
         for layer in self.layers[:-1]:
             x = layer(x)
         block = self.layers[-1]
         mixer = block.mixer
-        length = x.shape[1]
-        xs, z = mixer.in_proj(block.norm(x)).chunk(2, dim=-1)
-        xs = F.silu(mixer.conv1d(xs.transpose(1, 2))[:, :, :length].transpose(1, 2))  # (B, L, ED)
-        a = -torch.exp(mixer.A_log.float())  # (ED, N)
         cfg = mixer.config
+        length, inner = x.shape[1], cfg.d_inner
+        xz = mixer.in_proj(_rms_norm(block.norm, x))
+        xs, z_last = xz[..., :inner], xz[:, -1, inner:]
+        weight = mixer.conv1d.weight[:, 0]  # (ED, K): causal depthwise filter, newest tap last
+        taps = weight.shape[1]
+        padded = F.pad(xs, (0, 0, taps - 1, 0))
+        conv = padded[:, :length] * weight[:, 0]
+        for j in range(1, taps):
+            conv = conv + padded[:, j : j + length] * weight[:, j]
+        if mixer.conv1d.bias is not None:
+            conv = conv + mixer.conv1d.bias
+        xs = F.silu(conv)  # (B, L, ED)
         delta, b, c = torch.split(mixer.x_proj(xs), [cfg.dt_rank, cfg.d_state, cfg.d_state], dim=-1)
         delta, b, c = mixer._apply_layernorms(delta, b, c)
-        delta = F.softplus(delta @ mixer.dt_proj.weight.T + mixer.dt_proj.bias)  # (B, L, ED)
+        delta = F.softplus(F.linear(delta, mixer.dt_proj.weight, mixer.dt_proj.bias))  # (B, L, ED)
         cumulative = delta.cumsum(1)
-        decay = torch.exp((cumulative[:, -1:] - cumulative).unsqueeze(-1) * a)  # (B, L, ED, N)
-        state = (decay * (delta * xs).unsqueeze(-1) * b.unsqueeze(2)).sum(1)  # (B, ED, N)
-        y = (state @ c[:, -1].unsqueeze(-1)).squeeze(-1) + mixer.D.float() * xs[:, -1]
-        out = mixer.out_proj(y * F.silu(z[:, -1])) + x[:, -1]
-        return self.norm(out)
+        a = -torch.exp(mixer.A_log.float()).T  # (N, ED)
+        decay = torch.exp((cumulative[:, -1:] - cumulative).unsqueeze(2) * a)  # (B, L, N, ED)
+        drive = b.unsqueeze(-1) * (delta * xs).unsqueeze(2)  # (B, L, N, ED): B_t (outer) delta_t x_t
+        state = (decay * drive).sum(1)  # (B, N, ED)
+        y = (state * c[:, -1].unsqueeze(-1)).sum(1) + mixer.D.float() * xs[:, -1]
+        out = mixer.out_proj(y * F.silu(z_last)) + x[:, -1]
+        return _rms_norm(self.norm, out)
+
+
+def _rms_norm(norm: RMSNorm, x: torch.Tensor) -> torch.Tensor:
+    """mambapy's ``RMSNorm`` as PyTorch's fused ``rms_norm`` (same formula, one kernel instead of five)."""
+    weight = getattr(norm, "weight", None)
+    return F.rms_norm(x, (x.shape[-1],), weight, norm.eps)
 
 
 class LearnedForecaster(Forecaster):
