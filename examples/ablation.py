@@ -16,14 +16,20 @@ import time
 
 from sb3_uam.agents import AGENTS
 from sb3_uam.evaluation import format_table, run_flights, summarise
-from sb3_uam.experiments import REPO_ROOT, RUNS_DIR, trained_agents, write_section
+from sb3_uam.experiments import REPO_ROOT, RUNS_DIR, policy_identity, trained_agents, write_section
 
 TABLES = {
     "Table 6 (ablation)": ["d3qn-baseline", "glppm-forecast", "glppm-fused"],
     "Table 4 (predictor architectures)": ["glppm-fused", "series2-fused", "parallel-fused", "lstm-fused", "mamba-fused"],
     "Table 5 (predictors)": ["glppm-fused", "gru-fused", "imm-fused", "cv-fused"],
 }
-BASELINES = ["straight", "cv-planner", "planner:glppm", "oracle"]  # planner:imm: see examples/planner_forecasters.py
+# the planner with each table's forecasters, so every forecaster is judged inside the state and inside the planner
+PLANNERS = {
+    "Table 6 (ablation)": ["cv-planner", "planner:glppm"],
+    "Table 4 (predictor architectures)": ["planner:glppm", "planner:series2", "planner:parallel", "planner:lstm", "planner:mamba"],
+    "Table 5 (predictors)": ["planner:glppm", "planner:gru", "planner:imm", "cv-planner"],
+}
+BASELINES = ["straight", *dict.fromkeys(p for planners in PLANNERS.values() for p in planners), "oracle"]
 FLIGHTS = RUNS_DIR / "results" / "ablation_flights.json"  # every flight's record, for the significance test
 
 
@@ -58,12 +64,16 @@ def main(argv: list[str] | None = None) -> dict:
     earlier = json.loads(out.read_text()) if args.reuse and out.is_file() else {}
     if earlier.get("n") != args.n or earlier.get("seed") != args.seed:
         earlier = {}
-    flights = json.loads(FLIGHTS.read_text())["outcomes"] if earlier and FLIGHTS.is_file() else {}
+    stored = json.loads(FLIGHTS.read_text()) if earlier and FLIGHTS.is_file() else {}
+    flights, identities = stored.get("outcomes", {}), stored.get("identities", {})
     flown_elsewhere = baseline_rows(args.n, args.seed)
     for name in [*agents, *args.baselines]:
         policy = agents.get(name, name)
-        if name in earlier.get("policies", {}) and earlier["policies"][name].get("policy") == policy:
-            summaries[name] = earlier["policies"][name]
+        identity = policy_identity(policy)
+        row = earlier.get("policies", {}).get(name, {})
+        if row and row.get("identity", row.get("policy")) == (identity if "identity" in row else policy):
+            summaries[name] = {**row, "identity": identity}  # (rows of older files carry only the policy spec)
+            identities.setdefault(name, identity)
             continue
         if name in flown_elsewhere:  # the same seeds and airspace, flown by the calibration or the planner study
             summaries[name] = flown_elsewhere[name]
@@ -78,8 +88,10 @@ def main(argv: list[str] | None = None) -> dict:
         summaries[name] = summarise(records)
         summaries[name]["wall_s"] = time.time() - start
         summaries[name]["policy"] = policy
+        summaries[name]["identity"] = identity
+        identities[name] = identity
         FLIGHTS.parent.mkdir(parents=True, exist_ok=True)
-        FLIGHTS.write_text(json.dumps({"n": args.n, "seed": args.seed, "outcomes": flights}))
+        FLIGHTS.write_text(json.dumps({"n": args.n, "seed": args.seed, "outcomes": flights, "identities": identities}))
     command = f"python examples/ablation.py --n {args.n} --seed {args.seed} --workers {args.workers}"
     lines = [
         "## Ablation and predictor comparison (Tables 4, 5, 6)",
@@ -88,8 +100,9 @@ def main(argv: list[str] | None = None) -> dict:
         f"`sense_boundary` on. Produced by `{command}`. Agents not trained yet: {', '.join(missing) or 'none'}.",
     ]
     for title, names in TABLES.items():
+        table_baselines = ["straight", *PLANNERS[title], "oracle"]
         rows = {n: summaries[n] for n in names if n in summaries}
-        rows.update({b: summaries[b] for b in args.baselines if b in summaries})
+        rows.update({b: summaries[b] for b in table_baselines if b in summaries and b in args.baselines})
         lines += ["", f"### {title}", "", format_table(rows)]
     write_section("ablation", "\n".join(lines))
     out.parent.mkdir(parents=True, exist_ok=True)

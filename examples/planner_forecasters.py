@@ -54,8 +54,8 @@ def main(argv: list[str] | None = None) -> dict:
         "Seeds from 0 (the flight count is per row); the planner holds each action for k = 6 steps (3 s) and ranks paths "
         "that stay inside first, then by separation capped at d_safe + 10 m, then by goal progress. Produced by "
         "`python examples/planner_forecasters.py --forecasters cv glppm --n 1000` and "
-        "`python examples/planner_forecasters.py --forecasters imm --n 200 --no-oracle` (IMM's numpy filter costs about "
-        "2 s per flight here, so it got fewer flights).",
+        "`python examples/planner_forecasters.py --forecasters imm --n 1000 --no-oracle` (rows accumulate across runs; "
+        "`wall_s` in `docs/results/planner_forecasters.json` is each row's time on this shared 2-core machine).",
     ]
     for density, rows in sorted(results.items(), key=lambda item: float(item[0])):
         lines += ["", f"### {density} targets/km^2", "", format_table(rows)]

@@ -22,7 +22,7 @@ from scipy.stats import mannwhitneyu  # noqa: E402
 from tqdm import tqdm  # noqa: E402
 
 from sb3_uam.evaluation import run_flights  # noqa: E402
-from sb3_uam.experiments import REPO_ROOT, RUNS_DIR, agent_policy, write_section  # noqa: E402
+from sb3_uam.experiments import REPO_ROOT, RUNS_DIR, agent_policy, policy_identity, write_section  # noqa: E402
 
 FLIGHTS = RUNS_DIR / "results" / "ablation_flights.json"  # written by examples/ablation.py
 CACHE = RUNS_DIR / "results" / "significance_flights.json"  # this script's own flights, kept as it goes
@@ -31,26 +31,29 @@ CACHE = RUNS_DIR / "results" / "significance_flights.json"  # this script's own 
 def sample_success_rates(
     name: str, policy: str, samples: int, flights: int, seed: int, workers: int, chunk: int = 500
 ) -> list[float]:
-    """Success rate of each sample; flights already flown on the same seeds (by the ablation, or by an earlier,
-    interrupted run of this script: outcomes are kept in ``runs/results/significance_flights.json`` after every
-    ``chunk`` flights) are reused, not flown again."""
+    """Success rate of each sample; flights already flown on the same seeds by the same model file (by the
+    ablation, or by an earlier, interrupted run of this script: outcomes are kept in
+    ``runs/results/significance_flights.json`` after every ``chunk`` flights) are reused, not flown again."""
     needed = samples * flights
     outcomes: list[str] = []
+    identity = policy_identity(policy)
     for store in (FLIGHTS, CACHE):
         if store.is_file():
             stored = json.loads(store.read_text())
-            more = stored["outcomes"].get(name, []) if stored.get("seed") == seed else []
+            same = stored.get("seed") == seed and stored.get("identities", {}).get(name) == identity
+            more = stored["outcomes"].get(name, []) if same else []
             if len(more) > len(outcomes):
                 outcomes = more
     cache = json.loads(CACHE.read_text()) if CACHE.is_file() else {}
     if cache.get("seed") != seed:
-        cache = {"seed": seed, "outcomes": {}}
+        cache = {"seed": seed, "outcomes": {}, "identities": {}}
     with tqdm(total=needed, initial=min(len(outcomes), needed), desc=f"{name} flights") as bar:
         while len(outcomes) < needed:
             n = min(chunk, needed - len(outcomes))
             records = run_flights(policy, n, seed + len(outcomes), {}, workers=workers, progress=False)
             outcomes = outcomes + [r.outcome for r in records]
             cache["outcomes"][name] = outcomes
+            cache.setdefault("identities", {})[name] = identity
             CACHE.parent.mkdir(parents=True, exist_ok=True)
             tmp = CACHE.with_suffix(".tmp")
             tmp.write_text(json.dumps(cache))

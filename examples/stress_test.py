@@ -19,10 +19,11 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
 from sb3_uam.evaluation import run_flights, summarise  # noqa: E402
-from sb3_uam.experiments import REPO_ROOT, trained_agents, write_section  # noqa: E402
+from sb3_uam.experiments import REPO_ROOT, RUNS_DIR, trained_agents, write_section  # noqa: E402
 
 DENSITIES = (20, 40, 60, 80, 100, 120)
 SPEEDS = (5, 10, 15)
+CELLS = RUNS_DIR / "results" / "stress_cells.json"  # every flown cell, kept as the run goes (reruns and resumes reuse)
 
 
 def main(argv: list[str] | None = None) -> dict:
@@ -31,17 +32,32 @@ def main(argv: list[str] | None = None) -> dict:
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--workers", type=int, default=1)
     parser.add_argument("--agents", nargs="*", default=["glppm-fused", "d3qn-baseline"])
-    parser.add_argument("--baselines", nargs="*", default=["cv-planner", "straight"])
+    parser.add_argument("--baselines", nargs="*", default=["cv-planner", "planner:glppm", "planner:imm", "oracle", "straight"])
     parser.add_argument("--densities", nargs="*", type=float, default=DENSITIES)
     parser.add_argument("--speeds", nargs="*", type=float, default=SPEEDS)
     args = parser.parse_args(argv)
     policies = {**trained_agents(args.agents), **{b: b for b in args.baselines}}
     results: dict[str, dict[str, dict]] = {name: {} for name in policies}
+    cache = json.loads(CELLS.read_text()) if CELLS.is_file() else {}
+    out = REPO_ROOT / "docs" / "results" / "stress.json"
+    earlier = json.loads(out.read_text()) if out.is_file() else {}
+    if earlier.get("n") != args.n or earlier.get("seed") != args.seed:
+        earlier = {"results": {}}
     for name, spec in policies.items():
         for speed in args.speeds:
             for density in args.densities:
                 env_kwargs = {"density": density, "target_max_speed": speed, "uav_max_speed": 10.0}
-                summary = summarise(run_flights(spec, args.n, args.seed, env_kwargs, workers=args.workers, progress=False))
+                key = f"{name}|{spec}|{density:g}@{speed:g}|n={args.n}|seed={args.seed}"
+                same_policy = earlier.get("policies", {}).get(name, spec) == spec  # (older files lack "policies")
+                if key not in cache and same_policy and f"{density:g}@{speed:g}" in earlier["results"].get(name, {}):
+                    cache[key] = earlier["results"][name][f"{density:g}@{speed:g}"]  # the published run's cell
+                if key not in cache:
+                    records = run_flights(spec, args.n, args.seed, env_kwargs, workers=args.workers, progress=False)
+                    cache[key] = summarise(records)
+                    CELLS.parent.mkdir(parents=True, exist_ok=True)
+                    CELLS.with_suffix(".tmp").write_text(json.dumps(cache))
+                    CELLS.with_suffix(".tmp").replace(CELLS)
+                summary = cache[key]
                 results[name][f"{density:g}@{speed:g}"] = summary
                 print(f"{name} density {density:g} target speed {speed:g}: success {summary['success_rate']:.3f}", flush=True)
     figure, axes = plt.subplots(1, len(args.speeds), figsize=(4 * len(args.speeds), 3.6), sharey=True, layout="constrained")
@@ -67,8 +83,8 @@ def main(argv: list[str] | None = None) -> dict:
     image = REPO_ROOT / "docs" / "img" / "stress_density.png"
     figure.savefig(image, dpi=110)
     (REPO_ROOT / "docs" / "results").mkdir(parents=True, exist_ok=True)
-    (REPO_ROOT / "docs" / "results" / "stress.json").write_text(
-        json.dumps({"n": args.n, "seed": args.seed, "results": results}, indent=2)
+    out.write_text(
+        json.dumps({"n": args.n, "seed": args.seed, "policies": policies, "results": results}, indent=2)
     )
     command = f"python examples/stress_test.py --n {args.n} --seed {args.seed} --workers {args.workers}"
     header = "| policy | target speed (m/s) | " + " | ".join(f"{d:g}/km^2" for d in args.densities) + " |"

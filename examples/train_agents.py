@@ -45,9 +45,18 @@ def zoo_hyperparameters() -> dict[str, Any]:
     return {key: entry[key] for key in NUMERIC_KEYS if key in entry}
 
 
-def train(name: str, timesteps: int, seed: int, n_envs: int, eval_freq: int, val_flights: int, reward_scale: float) -> dict:
+def train(
+    name: str,
+    timesteps: int,
+    seed: int,
+    n_envs: int,
+    eval_freq: int,
+    val_flights: int,
+    reward_scale: float,
+    run_name: str | None = None,
+) -> dict:
     spec = AGENTS[name]
-    folder = RUNS_DIR / name
+    folder = RUNS_DIR / (run_name or name)
     folder.mkdir(parents=True, exist_ok=True)
     env_kwargs = {**spec.env_kwargs, "reward_scale": reward_scale}
     hyper = zoo_hyperparameters()
@@ -98,10 +107,20 @@ def main() -> None:
     parser.add_argument("--val-flights", type=int, default=50)
     parser.add_argument("--reward-scale", type=float, default=0.01, help="learning scale of the paper-unit reward")
     parser.add_argument("--threads", type=int, default=1)
+    parser.add_argument(
+        "--run-name",
+        default=None,
+        help="folder under runs/ (default: the agent's name); put a checkpoint in its checkpoints/ to continue a run",
+    )
     args = parser.parse_args()
+    if args.run_name and len(args.agents) > 1:
+        parser.error("--run-name takes a single agent")
     torch.set_num_threads(args.threads)
     for name in args.agents:
-        print(json.dumps(train(name, args.timesteps, args.seed, args.n_envs, args.eval_freq, args.val_flights, args.reward_scale), indent=2))
+        card = train(
+            name, args.timesteps, args.seed, args.n_envs, args.eval_freq, args.val_flights, args.reward_scale, args.run_name
+        )
+        print(json.dumps(card, indent=2))
 
 
 if __name__ == "__main__":

@@ -6,12 +6,13 @@ so scripts can be rerun in any order without clobbering each other.
 
 from __future__ import annotations
 
+import hashlib
 import os
 import re
 from pathlib import Path
 
 from sb3_uam.agents import AGENTS
-from sb3_uam.pretrained import available
+from sb3_uam.pretrained import PRETRAINED_DIR, available
 
 REPO_ROOT = Path(__file__).resolve().parent.parent
 RESULTS_MD = REPO_ROOT / "docs" / "results.md"
@@ -24,6 +25,15 @@ def agent_policy(name: str, runs_dir: Path = RUNS_DIR) -> str | None:
         return f"pretrained:{name}"
     best = Path(runs_dir) / name / "best_model.zip"
     return str(best) if best.is_file() else None
+
+
+def policy_identity(spec: str) -> str:
+    """``spec`` with the sha256 (16 hex) of the model file behind it, so stored flights of a retrained agent are
+    never reused for the new one; controller names (``straight``, ``planner:glppm``, ...) stay as they are."""
+    path = PRETRAINED_DIR / f"{spec.split(':', 1)[1]}.zip" if spec.startswith("pretrained:") else Path(spec)
+    if not path.is_file():
+        return spec
+    return f"{spec}#{hashlib.sha256(path.read_bytes()).hexdigest()[:16]}"
 
 
 def trained_agents(names: tuple[str, ...] | list[str] = tuple(AGENTS), runs_dir: Path = RUNS_DIR) -> dict[str, str]:

@@ -224,3 +224,28 @@ def test_last_position_scan_gradients_match_the_full_forward():
         grads.append([p.grad.clone() for p in model.gab.parameters()])
     for fast, full in zip(*grads):
         torch.testing.assert_close(fast, full, atol=1e-4, rtol=1e-4)
+
+
+def test_imm_kernel_matches_the_batched_torch_reference():
+    """The compiled IMM equals its batched-torch reference on gappy, late-starting and empty histories.
+
+    Exact to rounding over a few updates; over 20 updates the covariance update's cancellation (predicted position
+    variance >> measurement variance) amplifies float64 rounding, so long histories agree to 1e-3 x the tracking
+    radius (0.15 m, against the IMM's 5 m error at t+k).
+    """
+    from imm_reference import imm_reference_forecast
+
+    from sb3_uam.prediction.classical import IMMForecaster
+
+    imm = IMMForecaster()
+    gen = torch.Generator().manual_seed(7)
+    B, T = 64, imm.spec.history_length
+    steps = torch.randn(B, 1, 2, generator=gen) * 0.03 + torch.randn(B, T, 2, generator=gen) * 0.004
+    tracks = (torch.randn(B, 1, 2, generator=gen) * 0.5 + steps.cumsum(1)).double()
+    late = torch.rand(B, T, generator=gen) > 0.25
+    late[:, :12] = False  # late starts: at most 8 observations
+    late[8:12] = False  # no observation at all
+    late[12:16, 15] = True  # a single observation
+    torch.testing.assert_close(imm._forecast(tracks, late), imm_reference_forecast(imm, tracks, late), atol=1e-9, rtol=1e-7)
+    gappy = torch.rand(B, T, generator=gen) > 0.25
+    torch.testing.assert_close(imm._forecast(tracks, gappy), imm_reference_forecast(imm, tracks, gappy), atol=1e-3, rtol=0)
