@@ -137,6 +137,16 @@ class IMMForecaster(Forecaster):
 
 
 @njit(cache=True)
+def _apply_transition(F, x, out):  # pragma: no cover - compiled
+    """out = F x for one model's 4x4 transition."""
+    for d in range(4):
+        acc = 0.0
+        for e in range(4):
+            acc += F[d, e] * x[e]
+        out[d] = acc
+
+
+@njit(cache=True)
 def _imm_kernel(z, observed, F, Q, Pi, r, p0, horizon):  # pragma: no cover - compiled
     """The IMM filter and forecast of :class:`IMMForecaster`, one track at a time (4x4 algebra unrolled in loops).
 
@@ -188,11 +198,7 @@ def _imm_kernel(z, observed, F, Q, Pi, r, p0, horizon):  # pragma: no cover - co
                         P_mix[j, d, e] = acc
             # predict: x = F x, P = F P F^T + Q
             for m in range(M):
-                for d in range(4):
-                    acc = 0.0
-                    for e in range(4):
-                        acc += F[m, d, e] * x_mix[m, e]
-                    x_pred[m, d] = acc
+                _apply_transition(F[m], x_mix[m], x_pred[m])
                 for d in range(4):
                     for e in range(4):
                         acc = 0.0
@@ -253,11 +259,7 @@ def _imm_kernel(z, observed, F, Q, Pi, r, p0, horizon):  # pragma: no cover - co
             x_mix[m] = x[m]
         for step in range(horizon):
             for m in range(M):
-                for d in range(4):
-                    acc = 0.0
-                    for e in range(4):
-                        acc += F[m, d, e] * x_mix[m, e]
-                    x_pred[m, d] = acc
+                _apply_transition(F[m], x_mix[m], x_pred[m])
                 x_mix[m] = x_pred[m]
                 out[b, step, 0] += mu[m] * x_mix[m, 0]
                 out[b, step, 1] += mu[m] * x_mix[m, 2]
