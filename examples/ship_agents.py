@@ -17,8 +17,8 @@ from sb3_uam.experiments import RUNS_DIR
 from sb3_uam.pretrained import PRETRAINED_DIR
 
 
-def ship(name: str) -> dict:
-    folder = RUNS_DIR / name
+def ship(name: str, run_name: str | None = None) -> dict:
+    folder = RUNS_DIR / (run_name or name)
     model = load_model(str(folder / "best_model.zip"))
     policy = model.policy
     # a fresh optimizer over what DQN optimises (the online Q-network): no moment estimates to ship
@@ -42,9 +42,12 @@ def ship(name: str) -> dict:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("agents", nargs="+")
+    parser.add_argument("--run-name", default=None, help="the run folder under runs/ (default: the agent's name)")
     args = parser.parse_args()
+    if args.run_name and len(args.agents) > 1:
+        parser.error("--run-name takes a single agent")
     for name in args.agents:
-        print(json.dumps(ship(name)))
+        print(json.dumps(ship(name, args.run_name)))
 
 
 if __name__ == "__main__":

@@ -19,7 +19,7 @@ import torch
 import yaml
 
 from sb3_uam.agents import AGENTS
-from sb3_uam.checkpointing import train_resumable
+from sb3_uam.checkpointing import list_checkpoints, train_resumable
 from sb3_uam.d3qn import D3QN
 from sb3_uam.evaluation import ValidationCallback
 from sb3_uam.experiments import REPO_ROOT, RUNS_DIR
@@ -75,6 +75,8 @@ def train(
         log_path=str(folder / "validation.jsonl"),
         verbose=1,
     )
+    earlier = list_checkpoints(folder / "checkpoints")
+    resumed_from = earlier[-1].num_timesteps if earlier else 0
     start = time.time()
     model = train_resumable(make_model, timesteps, folder / "checkpoints", save_freq=eval_freq, callback=validation, progress_bar=True)
     if validation.best_success < 0:  # too short to validate: keep the final model
@@ -91,6 +93,7 @@ def train(
         "training_seed": seed,
         "validation": {"seeds_from": validation.seed, "flights": val_flights, "every": eval_freq, "best_success": validation.best_success},
         "wall_s_this_run": time.time() - start,
+        "resumed_from_timesteps": resumed_from,
         "torch_threads": torch.get_num_threads(),
     }
     (folder / "card.json").write_text(json.dumps(card, indent=2))

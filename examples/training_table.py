@@ -16,11 +16,12 @@ def main() -> None:
     lines = [
         "## Training (budget, seeds, selection)",
         "",
-        "D3QN, 4 environments, training seed 1000000, validation every 50k steps on 50 flights from seed 500000 (the best "
-        "kept). Wall time is on the shared 2-core CPU, with other jobs running. Produced by "
+        "D3QN, 4 environments, training seed 1000000, validation every 50k steps on validation flights from seed 500000 "
+        "(the best kept). Wall time is on the shared 2-core CPU, with other jobs running; a run continued from a "
+        "checkpoint adds its wall time to the first run's where the card records it. Produced by "
         "`python examples/train_agents.py NAME --timesteps N` and `python examples/training_table.py`.",
         "",
-        "| agent | state | forecaster | steps trained | wall time (min) | selected at | validation success (50 flights) |",
+        "| agent | state | forecaster | steps trained | wall time (min) | selected at | validation success (flights) |",
         "|---|---|---|---|---|---|---|",
     ]
     for name in AGENTS:
@@ -31,9 +32,13 @@ def main() -> None:
             continue
         card = json.loads(card_path.read_text())
         selected = card.get("selected_at_timesteps", "-")
+        wall_s = card["wall_s_this_run"] + card.get("wall_s_earlier_runs", 0.0)
+        steps = f"{card['timesteps']}"
+        if card.get("resumed_from_timesteps"):
+            steps += f" (continued from {card['resumed_from_timesteps']})"
         lines.append(
-            f"| {name} | {card['state']} | {card['forecaster']} | {card['timesteps']} | {card['wall_s_this_run'] / 60:.0f} "
-            f"| {selected} | {card['validation']['best_success']:.2f} |"
+            f"| {name} | {card['state']} | {card['forecaster']} | {steps} | {wall_s / 60:.0f} "
+            f"| {selected} | {card['validation']['best_success']:.2f} ({card['validation']['flights']}) |"
         )
     write_section("training", "\n".join(lines))
     print("\n".join(lines))
