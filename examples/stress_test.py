@@ -19,7 +19,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
 from sb3_uam.evaluation import run_flights, summarise  # noqa: E402
-from sb3_uam.experiments import REPO_ROOT, RUNS_DIR, trained_agents, write_section  # noqa: E402
+from sb3_uam.experiments import REPO_ROOT, RUNS_DIR, policy_identity, trained_agents, write_section  # noqa: E402
 
 DENSITIES = (20, 40, 60, 80, 100, 120)
 SPEEDS = (5, 10, 15)
@@ -47,8 +47,9 @@ def main(argv: list[str] | None = None) -> dict:
         for speed in args.speeds:
             for density in args.densities:
                 env_kwargs = {"density": density, "target_max_speed": speed, "uav_max_speed": 10.0}
-                key = f"{name}|{spec}|{density:g}@{speed:g}|n={args.n}|seed={args.seed}"
-                same_policy = earlier.get("policies", {}).get(name, spec) == spec  # (older files lack "policies")
+                identity = policy_identity(spec)
+                key = f"{name}|{identity}|{density:g}@{speed:g}|n={args.n}|seed={args.seed}"
+                same_policy = earlier.get("identities", {}).get(name, identity) == identity  # (older files lack it)
                 if key not in cache and same_policy and f"{density:g}@{speed:g}" in earlier["results"].get(name, {}):
                     cache[key] = earlier["results"][name][f"{density:g}@{speed:g}"]  # the published run's cell
                 if key not in cache:
@@ -84,7 +85,16 @@ def main(argv: list[str] | None = None) -> dict:
     figure.savefig(image, dpi=110)
     (REPO_ROOT / "docs" / "results").mkdir(parents=True, exist_ok=True)
     out.write_text(
-        json.dumps({"n": args.n, "seed": args.seed, "policies": policies, "results": results}, indent=2)
+        json.dumps(
+            {
+                "n": args.n,
+                "seed": args.seed,
+                "policies": policies,
+                "identities": {name: policy_identity(spec) for name, spec in policies.items()},
+                "results": results,
+            },
+            indent=2,
+        )
     )
     command = f"python examples/stress_test.py --n {args.n} --seed {args.seed} --workers {args.workers}"
     header = "| policy | target speed (m/s) | " + " | ".join(f"{d:g}/km^2" for d in args.densities) + " |"
