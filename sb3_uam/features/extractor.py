@@ -22,7 +22,7 @@ import torch
 from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
 from torch import nn
 
-from sb3_uam.envs.sensing import forecast_sector_distances
+from sb3_uam.envs.sensing import _to_numpy, forecast_sector_distances
 
 FORECAST_KEY = "forecast_sectors"
 STATES: tuple[str, ...] = ("fused", "forecast", "current")
@@ -171,7 +171,7 @@ def compute_forecast_sectors(
         nearest forecast target at t+k (relative to the UAV's constant-velocity position at t+k, current body frame)
         and ``forecast_edge``, / perception radius.
     """
-    ego_np, tracks_np, mask_np, edge_np = (_as_numpy(x) for x in (ego, tracks, track_mask, forecast_edge))
+    ego_np, tracks_np, mask_np, edge_np = (_to_numpy(x) for x in (ego, tracks, track_mask, forecast_edge))
     observed = mask_np > 0.5
     valid = observed.any(-1)  # (B, K): rows holding any observation
     final = np.zeros(tracks_np.shape[:-2] + (2,), dtype=np.float64)
@@ -199,10 +199,6 @@ def compute_forecast_sectors(
     if isinstance(ego, torch.Tensor):
         return torch.from_numpy(sectors).to(ego.device)
     return sectors
-
-
-def _as_numpy(x: torch.Tensor | np.ndarray) -> np.ndarray:
-    return x.detach().cpu().numpy() if isinstance(x, torch.Tensor) else np.asarray(x)
 
 
 class FusedSectorExtractor(BaseFeaturesExtractor):

@@ -130,9 +130,8 @@ class IMMForecaster(Forecaster):
         z = np.ascontiguousarray(tracks.detach().cpu().numpy(), dtype=np.float64) * R  # [m]
         observed = np.ascontiguousarray(mask.detach().cpu().numpy(), dtype=np.bool_)
         p0 = np.array([self.measurement_var, self.initial_speed_var, self.measurement_var, self.initial_speed_var])
-        out = _imm_kernel(
-            z, observed, self.F.numpy(), self.Q.numpy(), self.Pi.numpy(), self.measurement_var, p0, self.spec.forecast_horizon
-        )
+        F, Q, Pi = (buffer.cpu().numpy() for buffer in (self.F, self.Q, self.Pi))  # the module may sit on a GPU
+        out = _imm_kernel(z, observed, F, Q, Pi, self.measurement_var, p0, self.spec.forecast_horizon)
         return torch.from_numpy(out / R).to(device=tracks.device, dtype=tracks.dtype)
 
 
