@@ -71,8 +71,9 @@ def main(argv: list[str] | None = None) -> dict:
         policy = agents.get(name, name)
         identity = policy_identity(policy)
         row = earlier.get("policies", {}).get(name, {})
-        if row and row.get("identity", row.get("policy")) == (identity if "identity" in row else policy):
-            summaries[name] = {**row, "identity": identity}  # (rows of older files carry only the policy spec)
+        # rows of older files carry only the policy spec, not the model file's identity
+        if row and (row["identity"] == identity if "identity" in row else row.get("policy") == policy):
+            summaries[name] = {**row, "identity": identity}
             identities.setdefault(name, identity)
             continue
         if name in flown_elsewhere:  # the same seeds and airspace, flown by the calibration or the planner study

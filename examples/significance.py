@@ -22,7 +22,7 @@ from scipy.stats import mannwhitneyu  # noqa: E402
 from tqdm import tqdm  # noqa: E402
 
 from sb3_uam.evaluation import run_flights  # noqa: E402
-from sb3_uam.experiments import REPO_ROOT, RUNS_DIR, agent_policy, policy_identity, write_section  # noqa: E402
+from sb3_uam.experiments import REPO_ROOT, RUNS_DIR, agent_policy, policy_identity, save_json, write_section  # noqa: E402
 
 FLIGHTS = RUNS_DIR / "results" / "ablation_flights.json"  # written by examples/ablation.py
 CACHE = RUNS_DIR / "results" / "significance_flights.json"  # this script's own flights, kept as it goes
@@ -54,10 +54,7 @@ def sample_success_rates(
             outcomes = outcomes + [r.outcome for r in records]
             cache["outcomes"][name] = outcomes
             cache.setdefault("identities", {})[name] = identity
-            CACHE.parent.mkdir(parents=True, exist_ok=True)
-            tmp = CACHE.with_suffix(".tmp")
-            tmp.write_text(json.dumps(cache))
-            tmp.replace(CACHE)  # atomic: an interrupted run resumes from the last chunk
+            save_json(CACHE, cache)  # an interrupted run resumes from the last chunk
             bar.update(n)
     success = np.array([o == "goal" for o in outcomes[:needed]], dtype=float).reshape(samples, flights)
     return success.mean(axis=1).tolist()

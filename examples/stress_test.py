@@ -19,7 +19,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
 from sb3_uam.evaluation import run_flights, summarise  # noqa: E402
-from sb3_uam.experiments import REPO_ROOT, RUNS_DIR, policy_identity, trained_agents, write_section  # noqa: E402
+from sb3_uam.experiments import REPO_ROOT, RUNS_DIR, policy_identity, save_json, trained_agents, write_section  # noqa: E402
 
 DENSITIES = (20, 40, 60, 80, 100, 120)
 SPEEDS = (5, 10, 15)
@@ -37,6 +37,7 @@ def main(argv: list[str] | None = None) -> dict:
     parser.add_argument("--speeds", nargs="*", type=float, default=SPEEDS)
     args = parser.parse_args(argv)
     policies = {**trained_agents(args.agents), **{b: b for b in args.baselines}}
+    identities = {name: policy_identity(spec) for name, spec in policies.items()}
     results: dict[str, dict[str, dict]] = {name: {} for name in policies}
     cache = json.loads(CELLS.read_text()) if CELLS.is_file() else {}
     out = REPO_ROOT / "docs" / "results" / "stress.json"
@@ -47,7 +48,7 @@ def main(argv: list[str] | None = None) -> dict:
         for speed in args.speeds:
             for density in args.densities:
                 env_kwargs = {"density": density, "target_max_speed": speed, "uav_max_speed": 10.0}
-                identity = policy_identity(spec)
+                identity = identities[name]
                 key = f"{name}|{identity}|{density:g}@{speed:g}|n={args.n}|seed={args.seed}"
                 same_policy = earlier.get("identities", {}).get(name, identity) == identity  # (older files lack it)
                 if key not in cache and same_policy and f"{density:g}@{speed:g}" in earlier["results"].get(name, {}):
@@ -55,9 +56,7 @@ def main(argv: list[str] | None = None) -> dict:
                 if key not in cache:
                     records = run_flights(spec, args.n, args.seed, env_kwargs, workers=args.workers, progress=False)
                     cache[key] = summarise(records)
-                    CELLS.parent.mkdir(parents=True, exist_ok=True)
-                    CELLS.with_suffix(".tmp").write_text(json.dumps(cache))
-                    CELLS.with_suffix(".tmp").replace(CELLS)
+                    save_json(CELLS, cache)
                 summary = cache[key]
                 results[name][f"{density:g}@{speed:g}"] = summary
                 print(f"{name} density {density:g} target speed {speed:g}: success {summary['success_rate']:.3f}", flush=True)
@@ -90,7 +89,7 @@ def main(argv: list[str] | None = None) -> dict:
                 "n": args.n,
                 "seed": args.seed,
                 "policies": policies,
-                "identities": {name: policy_identity(spec) for name, spec in policies.items()},
+                "identities": identities,
                 "results": results,
             },
             indent=2,

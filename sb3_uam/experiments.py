@@ -7,6 +7,7 @@ so scripts can be rerun in any order without clobbering each other.
 from __future__ import annotations
 
 import hashlib
+import json
 import os
 import re
 from pathlib import Path
@@ -34,6 +35,15 @@ def policy_identity(spec: str) -> str:
     if not path.is_file():
         return spec
     return f"{spec}#{hashlib.sha256(path.read_bytes()).hexdigest()[:16]}"
+
+
+def save_json(path: Path, data: object) -> None:
+    """Write ``data`` as JSON atomically (a temporary file renamed over ``path``): a killed run leaves the old file or
+    the new one, never half of one, so resumable scripts can trust what they read back."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_suffix(path.suffix + ".tmp")
+    tmp.write_text(json.dumps(data))
+    tmp.replace(path)
 
 
 def trained_agents(names: tuple[str, ...] | list[str] = tuple(AGENTS), runs_dir: Path = RUNS_DIR) -> dict[str, str]:

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import json
+
 from sb3_uam.experiments import policy_identity, write_section
 
 
@@ -26,3 +28,13 @@ def test_write_section_replaces_only_its_own_block(tmp_path):
     text = doc.read_text()
     assert "three" in text and "one" not in text and "two" in text
     assert text.index("## A") < text.index("## B")
+
+
+def test_save_json_replaces_the_file_whole(tmp_path):
+    from sb3_uam.experiments import save_json
+
+    path = tmp_path / "sub" / "cells.json"
+    save_json(path, {"a": 1})
+    save_json(path, {"b": [1, 2]})
+    assert json.loads(path.read_text()) == {"b": [1, 2]}
+    assert [p.name for p in path.parent.iterdir()] == ["cells.json"]  # no temporary file left behind
