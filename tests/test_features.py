@@ -143,7 +143,7 @@ def test_wrapper_space_and_terminal_observations():
 def test_forecaster_frozen_runs_once_per_step_and_never_in_training_batches():
     forecaster = learned_forecaster()
     venv = make_uam_vec_env(2, forecaster="none", env_kwargs=SHORT, seed=0)
-    venv = ForecastSectorsVecEnv(venv, forecaster, trace=False)
+    venv = ForecastSectorsVecEnv(venv, forecaster, fast=False)
     model = small_d3qn(venv, forecaster)
     extractors = [model.q_net.features_extractor, model.q_net_target.features_extractor]
     assert extractors[0].forecaster is not extractors[1].forecaster  # private copies (Polyak updates in place)

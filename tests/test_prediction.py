@@ -222,7 +222,7 @@ def test_last_position_scan_gradients_match_the_full_forward():
         model.zero_grad()
         forward(x).square().sum().backward()
         grads.append([p.grad.clone() for p in model.gab.parameters()])
-    for fast, full in zip(*grads):
+    for fast, full in zip(*grads, strict=True):
         torch.testing.assert_close(fast, full, atol=1e-4, rtol=1e-4)
 
 
@@ -249,3 +249,11 @@ def test_imm_kernel_matches_the_batched_torch_reference():
     torch.testing.assert_close(imm._forecast(tracks, late), imm_reference_forecast(imm, tracks, late), atol=1e-9, rtol=1e-7)
     gappy = torch.rand(B, T, generator=gen) > 0.25
     torch.testing.assert_close(imm._forecast(tracks, gappy), imm_reference_forecast(imm, tracks, gappy), atol=1e-3, rtol=0)
+
+
+def test_last_position_scan_time_major_matches_batch_first():
+    model = load_forecaster("mamba")  # two Mamba layers: the earlier ones run whole
+    x = torch.randn(6, 20, model.gab.config.d_model)
+    torch.testing.assert_close(
+        model.gab.forward_last(x.transpose(0, 1).contiguous(), time_major=True), model.gab(x)[:, -1], atol=1e-5, rtol=1e-5
+    )

@@ -208,6 +208,41 @@ def _forecast_state_kernel(forecast_xy, scale, uav_velocity, lead_time, heading,
     return sectors, nearest
 
 
+@njit(cache=True)
+def _batch_forecast_state_kernel(
+    final, batch_index, ego, forecast_edge, tracking_radius, speed_limit, lead_time, radius, n_sectors
+):
+    """Forecast sector states of a batch, from the (M, 2) forecasts at t+k of its valid tracks (observation unit).
+
+    ``batch_index`` (M,) names each track's observation; ``ego`` (B, 2) is heading / pi, speed / ``speed_limit``.
+    The same float64 steps as :func:`forecast_sector_distances` (so the same numbers), in one pass; float32 out.
+    """
+    n_obs = ego.shape[0]
+    out = np.ones((n_obs, n_sectors))
+    heading = np.empty(n_obs)
+    shift = np.empty((n_obs, 2))
+    for b in range(n_obs):
+        heading[b] = np.float64(ego[b, 0]) * math.pi
+        speed = np.float64(ego[b, 1]) * speed_limit
+        shift[b, 0] = speed * math.cos(heading[b]) * lead_time
+        shift[b, 1] = speed * math.sin(heading[b]) * lead_time
+    for i in range(final.shape[0]):
+        b = batch_index[i]
+        dx = np.float64(final[i, 0]) * tracking_radius - shift[b, 0]
+        dy = np.float64(final[i, 1]) * tracking_radius - shift[b, 1]
+        distance = math.sqrt(dx * dx + dy * dy) / radius
+        if distance >= 1.0:
+            continue
+        s = _sector_of(dx, dy, heading[b], n_sectors)
+        if distance < out[b, s]:
+            out[b, s] = distance
+    result = np.empty((n_obs, n_sectors), np.float32)
+    for b in range(n_obs):
+        for s in range(n_sectors):
+            result[b, s] = min(out[b, s], np.float64(forecast_edge[b, s]))
+    return result
+
+
 # ---- public geometry (NumPy or torch in, the same kind out) --------------------------------------------------
 def sector_index(rel_xy: Any, heading: Any, n_sectors: int = 9) -> Any:
     """0-based sector of each offset (..., M, 2) seen from a UAV with ``heading`` (...,)."""
@@ -278,6 +313,38 @@ def forecast_sector_distances(
     if forecast_edge is not None:
         sectors = sectors.minimum(forecast_edge) if _is_torch(sectors) else np.minimum(sectors, forecast_edge)
     return sectors
+
+
+def batch_forecast_sector_distances(
+    final_xy: np.ndarray,
+    batch_index: np.ndarray,
+    ego: np.ndarray,
+    forecast_edge: np.ndarray,
+    tracking_radius: float,
+    uav_speed_limit: float,
+    lead_time_s: float,
+    radius: float,
+) -> np.ndarray:
+    """:func:`forecast_sector_distances` of a batch of observations in one compiled pass (same steps, same numbers).
+
+    :param final_xy: (M, 2) forecast positions at t+k of the batch's valid tracks, observation unit (/ tracking radius)
+    :param batch_index: (M,) which observation each track belongs to
+    :param ego: (B, 2) the observations' ``ego``: heading / pi, speed / ``uav_speed_limit``
+    :param forecast_edge: (B, n) edge distances from the extrapolated position (its width sets n)
+    :return: (B, n) float32 in [0, 1]
+    """
+    edge = np.ascontiguousarray(forecast_edge, dtype=np.float32)
+    return _batch_forecast_state_kernel(
+        np.ascontiguousarray(final_xy, dtype=np.float32),
+        np.ascontiguousarray(batch_index, dtype=np.int64),
+        np.ascontiguousarray(ego, dtype=np.float32),
+        edge,
+        float(tracking_radius),
+        float(uav_speed_limit),
+        float(lead_time_s),
+        float(radius),
+        edge.shape[1],
+    )
 
 
 def constant_velocity_forecast(tracks: Any, mask: Any, horizon: int) -> tuple[Any, Any]:

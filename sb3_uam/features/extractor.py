@@ -22,7 +22,8 @@ import torch
 from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
 from torch import nn
 
-from sb3_uam.envs.sensing import _to_numpy, forecast_sector_distances
+from sb3_uam.envs.sensing import _to_numpy, batch_forecast_sector_distances
+from sb3_uam.prediction.inference import FinalPositionRunner, ModuleRunner
 
 FORECAST_KEY = "forecast_sectors"
 STATES: tuple[str, ...] = ("fused", "forecast", "current")
@@ -147,7 +148,7 @@ def resolve_forecaster(forecaster: str | nn.Module | None, geometry: SectorGeome
 
 
 def compute_forecast_sectors(
-    forecaster: nn.Module,
+    forecaster: nn.Module | FinalPositionRunner,
     ego: torch.Tensor | np.ndarray,
     tracks: torch.Tensor | np.ndarray,
     track_mask: torch.Tensor | np.ndarray,
@@ -161,7 +162,8 @@ def compute_forecast_sectors(
     kernel and the batches are small.
 
     Args:
-        forecaster: ``(M, T, 2), (M, T) -> (M, k, 2)`` in the observation's unit.
+        forecaster: a forecaster module ``(M, T, 2), (M, T) -> (M, k, 2)`` in the observation's unit, or a
+            :class:`~sb3_uam.prediction.inference.FinalPositionRunner` (the vec-env wrapper's fast path).
         ego: (B, 2) heading / pi, speed / uav_speed_limit.
         tracks: (B, K, T, 2) and ``track_mask`` (B, K, T) as in the observation.
         forecast_edge: (B, n) edge distances from the UAV's extrapolated position.
@@ -174,28 +176,25 @@ def compute_forecast_sectors(
     ego_np, tracks_np, mask_np, edge_np = (_to_numpy(x) for x in (ego, tracks, track_mask, forecast_edge))
     observed = mask_np > 0.5
     valid = observed.any(-1)  # (B, K): rows holding any observation
-    final = np.zeros(tracks_np.shape[:-2] + (2,), dtype=np.float64)
-    if valid.any():
-        rows = valid.nonzero()
-        with torch.no_grad():  # one call for the whole batch
-            forecast = forecaster(
-                torch.from_numpy(np.ascontiguousarray(tracks_np[rows], dtype=np.float32)),
-                torch.from_numpy(np.ascontiguousarray(observed[rows], dtype=np.float32)),
-            )
-        final[rows] = forecast[:, -1].numpy()
-    heading = ego_np[:, 0].astype(np.float64) * math.pi
-    speed = ego_np[:, 1].astype(np.float64) * geometry.uav_speed_limit
-    velocity = np.stack([speed * np.cos(heading), speed * np.sin(heading)], -1)
-    sectors = forecast_sector_distances(
-        final * geometry.tracking_radius,
-        valid,
-        heading,
-        velocity,
+    batch_index, track_index = valid.nonzero()
+    if len(batch_index):
+        runner = forecaster if isinstance(forecaster, FinalPositionRunner) else ModuleRunner(forecaster, trace=False)
+        # one call for the whole batch
+        final = runner(
+            np.ascontiguousarray(tracks_np[batch_index, track_index], dtype=np.float32), observed[batch_index, track_index]
+        )
+    else:
+        final = np.zeros((0, 2), np.float32)
+    sectors = batch_forecast_sector_distances(
+        final,
+        batch_index,
+        ego_np,
+        edge_np,
+        geometry.tracking_radius,
+        geometry.uav_speed_limit,
         geometry.lead_time_s,
         geometry.perception_radius,
-        geometry.n_sectors,
-        edge_np.astype(np.float64),
-    ).astype(np.float32)
+    )
     if isinstance(ego, torch.Tensor):
         return torch.from_numpy(sectors).to(ego.device)
     return sectors

@@ -10,12 +10,10 @@ the key whenever it is present.
 from __future__ import annotations
 
 import copy
-import warnings
 from typing import Any
 
 import gymnasium as gym
 import numpy as np
-import torch
 from gymnasium import spaces
 from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv, VecEnvWrapper
 from torch import nn
@@ -30,37 +28,9 @@ from sb3_uam.features.extractor import (
     resolve_forecaster,
     resolve_geometry,
 )
+from sb3_uam.prediction.inference import ModuleRunner, final_position_runner
 
 _INPUT_KEYS = ("ego", "tracks", "track_mask", "forecast_edge")
-
-
-def traced_for_inference(forecaster: nn.Module, history_length: int) -> nn.Module:
-    """A TorchScript trace of a frozen learned forecaster (no Python dispatch per op), or the module itself.
-
-    The trace is kept only when it reproduces the module bit for bit on probe batches of several sizes; classical
-    forecasters (which leave torch for NumPy) and anything that fails to trace stay as they are.
-    """
-    if not getattr(forecaster, "learned", False):
-        return forecaster
-    generator = torch.Generator().manual_seed(0)
-
-    def probe(batch: int) -> tuple[torch.Tensor, torch.Tensor]:
-        tracks = torch.randn(batch, history_length, 2, generator=generator) * 0.3
-        mask = (torch.rand(batch, history_length, generator=generator) > 0.2).float()
-        mask[:, -1] = 1.0
-        return tracks * mask[..., None], mask
-
-    try:
-        with warnings.catch_warnings(), torch.no_grad():
-            warnings.simplefilter("ignore")  # tracer and deprecation chatter
-            traced = torch.jit.freeze(torch.jit.trace(forecaster, probe(24), check_trace=False).eval())
-            for batch in (1, 7, 40):
-                tracks, mask = probe(batch)
-                if not torch.equal(traced(tracks, mask), forecaster(tracks, mask)):
-                    return forecaster
-    except Exception:  # noqa: BLE001 - any tracing failure just means the eager module runs
-        return forecaster
-    return traced
 
 
 class ForecastSectorsVecEnv(VecEnvWrapper):
@@ -72,10 +42,12 @@ class ForecastSectorsVecEnv(VecEnvWrapper):
 
     :param venv: vectorised ``UAM-v0`` environments
     :param forecaster: a forecaster name of :mod:`sb3_uam.prediction` or a ``Forecaster`` module (copied, on CPU)
-    :param trace: run a learned forecaster as a TorchScript trace (kept only where it matches the module bit for bit)
+    :param fast: run the forecaster through :func:`~sb3_uam.prediction.inference.final_position_runner` (GLPPM's
+        NumPy path, equal to the module to float32 rounding; other learned forecasters as a TorchScript trace, bit
+        for bit); ``False`` calls the module itself
     """
 
-    def __init__(self, venv: VecEnv, forecaster: str | nn.Module = "glppm", trace: bool = True) -> None:
+    def __init__(self, venv: VecEnv, forecaster: str | nn.Module = "glppm", fast: bool = True) -> None:
         base = venv.observation_space
         config = getattr(base, "airspace_config", None)
         if not isinstance(base, spaces.Dict) or config is None:
@@ -87,16 +59,14 @@ class ForecastSectorsVecEnv(VecEnvWrapper):
         if module is None:
             raise ValueError("ForecastSectorsVecEnv needs a forecaster, got 'none'")
         self.forecaster = module.cpu()
-        # what runs per step: the trace of the same frozen module where it is exact (Python dispatch dominates at T = 20)
-        self._run_forecaster = traced_for_inference(self.forecaster, self.geometry.history_length) if trace else self.forecaster
+        # what runs per step: at ~25 tracks the cost is per operator, so the fast runner does the same with fewer
+        self._runner = final_position_runner(self.forecaster) if fast else ModuleRunner(self.forecaster, trace=False)
         n = self.geometry.n_sectors
         observation_space = UAMObservationSpace(config, {**base.spaces, FORECAST_KEY: spaces.Box(0.0, 1.0, (n,), np.float32)})
         super().__init__(venv, observation_space=observation_space)
 
     def _forecast(self, batch: dict[str, np.ndarray]) -> np.ndarray:
-        # no TorchScript re-optimisation per new batch size (the batch changes every step); the trace alone saves the dispatch
-        with torch.jit.optimized_execution(False):
-            return compute_forecast_sectors(self._run_forecaster, **{key: batch[key] for key in _INPUT_KEYS}, geometry=self.geometry)
+        return compute_forecast_sectors(self._runner, **{key: batch[key] for key in _INPUT_KEYS}, geometry=self.geometry)
 
     def reset(self) -> dict[str, np.ndarray]:
         obs = self.venv.reset()

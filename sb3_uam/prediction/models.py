@@ -58,42 +58,54 @@ class GlobalAssociationBlock(nn.Module):
             x = layer(x)
         return self.norm(x)
 
-    def forward_last(self, x: torch.Tensor) -> torch.Tensor:
+    def forward_last(self, x: torch.Tensor, time_major: bool = False) -> torch.Tensor:
         """``forward(x)[:, -1]``, computing the last block at the final position only: (B, L, d) -> (B, d).
 
+        With ``time_major`` the input is (L, B, d) instead (what an LSTM's output is in memory, so no copy is made).
+
         The selective scan's final state has a closed form, ``h_L = sum_t exp(A (S_L - S_t)) delta_t B_t x_t`` with
-        ``S_t`` the cumulative step sizes, so no step-by-step loop runs; this is what the forecasters read, and it
-        is the bulk of their cost on a CPU. The (B, L, N, ED) tensors keep ED innermost (PyTorch's CPU kernels
-        broadcast slowly along the innermost axis) and the short causal depthwise convolution is K shifted
-        multiply-adds (cheaper than a oneDNN call at these sizes). Matches the full forward to float rounding (tested).
+        ``S_t`` the cumulative step sizes, and the output reads it only through ``C_L``, so
+        ``y = sum_t delta_t x_t * sum_n exp(A_n (S_L - S_t)) B_tn C_Ln``: no step-by-step loop runs and no state is
+        kept. This is what the forecasters read, and it is the bulk of their cost on a CPU, so it is written for
+        PyTorch's CPU kernels at these small sizes: every large tensor keeps ED innermost and contiguous (broadcasting
+        along a strided innermost axis is several times slower), the 4-tap causal depthwise convolution is K fused
+        multiply-adds (cheaper than a oneDNN call), a rank-1 ``dt_proj`` is one multiply-add instead of a matmul.
+        Matches the full forward to float rounding, gradients included (tested).
         """
-        for layer in self.layers[:-1]:
-            x = layer(x)
+        seq = 0 if time_major else 1
+        if len(self.layers) > 1:
+            x = x.transpose(0, 1) if time_major else x
+            for layer in self.layers[:-1]:
+                x = layer(x)
+            x = x.transpose(0, 1) if time_major else x
         block = self.layers[-1]
         mixer = block.mixer
         cfg = mixer.config
-        length, inner = x.shape[1], cfg.d_inner
+        length, inner = x.shape[seq], cfg.d_inner
         xz = mixer.in_proj(_rms_norm(block.norm, x))
-        xs, z_last = xz[..., :inner], xz[:, -1, inner:]
-        weight = mixer.conv1d.weight[:, 0]  # (ED, K): causal depthwise filter, newest tap last
-        taps = weight.shape[1]
-        padded = F.pad(xs, (0, 0, taps - 1, 0))
-        conv = padded[:, :length] * weight[:, 0]
+        xs, z_last = xz[..., :inner], xz.select(seq, -1)[:, inner:]
+        weight = mixer.conv1d.weight[:, 0].T.contiguous()  # (K, ED): causal depthwise filter, newest tap last
+        taps = weight.shape[0]
+        padded = F.pad(xs, (0, 0) * (2 - seq) + (taps - 1, 0))  # zeros before the first step
+        bias = mixer.conv1d.bias if mixer.conv1d.bias is not None else torch.zeros_like(weight[0])
+        conv = torch.addcmul(bias, padded.narrow(seq, 0, length), weight[0])
         for j in range(1, taps):
-            conv = conv + padded[:, j : j + length] * weight[:, j]
-        if mixer.conv1d.bias is not None:
-            conv = conv + mixer.conv1d.bias
+            conv = torch.addcmul(conv, padded.narrow(seq, j, length), weight[j])
         xs = F.silu(conv)  # (B, L, ED)
         delta, b, c = torch.split(mixer.x_proj(xs), [cfg.dt_rank, cfg.d_state, cfg.d_state], dim=-1)
         delta, b, c = mixer._apply_layernorms(delta, b, c)
-        delta = F.softplus(F.linear(delta, mixer.dt_proj.weight, mixer.dt_proj.bias))  # (B, L, ED)
-        cumulative = delta.cumsum(1)
-        a = -torch.exp(mixer.A_log.float()).T  # (N, ED)
-        decay = torch.exp((cumulative[:, -1:] - cumulative).unsqueeze(2) * a)  # (B, L, N, ED)
-        drive = b.unsqueeze(-1) * (delta * xs).unsqueeze(2)  # (B, L, N, ED): B_t (outer) delta_t x_t
-        state = (decay * drive).sum(1)  # (B, N, ED)
-        y = (state * c[:, -1].unsqueeze(-1)).sum(1) + mixer.D.float() * xs[:, -1]
-        out = mixer.out_proj(y * F.silu(z_last)) + x[:, -1]
+        if cfg.dt_rank == 1:
+            delta = torch.addcmul(mixer.dt_proj.bias, delta, mixer.dt_proj.weight[:, 0])
+        else:
+            delta = F.linear(delta, mixer.dt_proj.weight, mixer.dt_proj.bias)
+        delta = F.softplus(delta)  # (B, L, ED)
+        cumulative = delta.cumsum(seq)
+        rate = torch.exp(mixer.A_log.float()).T.contiguous()  # (N, ED): -A
+        elapsed = cumulative.narrow(seq, length - 1, 1) - cumulative  # S_L - S_t
+        decay = torch.exp(elapsed.unsqueeze(-2) * -rate)  # (B, L, N, ED)
+        readout = (b * c.narrow(seq, length - 1, 1)).unsqueeze(-1)  # (B, L, N, 1): B_t C_L per state
+        y = ((decay * readout).sum(-2) * (delta * xs)).sum(seq) + mixer.D.float() * xs.select(seq, -1)
+        out = mixer.out_proj(y * F.silu(z_last)) + x.select(seq, -1)
         return _rms_norm(self.norm, out)
 
 
@@ -173,7 +185,9 @@ class GLPPM(LearnedForecaster):
 
     def _encode(self, features: torch.Tensor) -> torch.Tensor:
         local, _ = self.leb(features)
-        return torch.cat([self.gab.forward_last(self.bridge(local)), local[:, -1]], -1)
+        # time-major through the bridge and the GAB: the LSTM's output is (T, B, H) in memory
+        glob = self.gab.forward_last(self.bridge(local.transpose(0, 1)), time_major=True)
+        return torch.cat([glob, local[:, -1]], -1)
 
 
 class Series2(LearnedForecaster):
