@@ -2,7 +2,9 @@
 
 ``python benchmarks/forecast.py --json out.json`` prints (and writes) ``{"glppm": {"ms_b16": ..., "ms_b1024": ...}, ...}``.
 Inputs are real evaluation-style histories from the environment (so gaps and short tracks are included);
-each figure is the median over repeated calls under ``torch.inference_mode``. With ``--scan`` the learned
+each figure is the median over repeated calls under ``torch.inference_mode``. GLPPM is also timed as
+``glppm@runner``: :class:`~sb3_uam.prediction.inference.GLPPMRunner`, the training wrapper's fast path (its position
+at t+k only). With ``--scan`` the learned
 Mamba models are also timed with mambapy's parallel scan (``<name>@pscan``) beside the sequential default.
 """
 
@@ -12,17 +14,17 @@ import argparse
 import json
 import statistics
 import time
+from typing import Any
 
 import torch
 
 from sb3_uam.prediction import FORECASTER_NAMES, generate_dataset, load_forecaster
+from sb3_uam.prediction.inference import GLPPMRunner, final_position_runner
 from sb3_uam.prediction.models import GlobalAssociationBlock, set_parallel_scan
 
 
-def time_call(
-    model: torch.nn.Module, tracks: torch.Tensor, mask: torch.Tensor, min_seconds: float = 1.0, max_calls: int = 500
-) -> float:
-    """Median ms per call."""
+def time_call(model: Any, tracks: Any, mask: Any, min_seconds: float = 1.0, max_calls: int = 500) -> float:
+    """Median ms per call of ``model(tracks, mask)`` (a module on tensors or a runner on arrays)."""
     with torch.inference_mode():
         for _ in range(3):
             model(tracks, mask)
@@ -59,6 +61,14 @@ def main() -> None:
                 "ms_b1024": round(time_call(model, tracks, mask, args.seconds, max_calls=50), 3),
             }
             print(label, results[label], flush=True)
+        runner = final_position_runner(model)
+        if isinstance(runner, GLPPMRunner):  # the training wrapper's fast path: the position at t+k, NumPy in and out
+            tr, ob = tracks.numpy(), mask.numpy() > 0.5
+            results[f"{name}@runner"] = {
+                "ms_b16": round(time_call(runner, tr[:16], ob[:16], args.seconds), 4),
+                "ms_b1024": round(time_call(runner, tr, ob, args.seconds, max_calls=50), 3),
+            }
+            print(f"{name}@runner", results[f"{name}@runner"], flush=True)
     print(json.dumps(results, indent=2))
     if args.profile:
         from torch.profiler import profile

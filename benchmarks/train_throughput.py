@@ -1,11 +1,14 @@
 """Environment steps per second of ``D3QN`` learning on ``UAM-v0``: current sector state beside the fused one.
 
-Two agents with the same hyperparameters learn alternately, round by round, in one process (so a noisy machine
+Two agents with the same hyperparameters (by default the shipped agents' own: 4 envs and the ``UAM-v0`` entry of
+``sb3_uam/hyperparams/d3qn.yml``) learn alternately, round by round, in one process (so a noisy machine
 slows both alike): one with :class:`~sb3_uam.features.FusedSectorExtractor` in the ``current`` state (no forecast),
 one in the ``fused`` state with the frozen GLPPM (forecast once per vectorised step by
 :class:`~sb3_uam.features.ForecastSectorsVecEnv`, reused from the replay buffer by the training batches).
-Without shipped GLPPM weights the best available learned forecaster stands in, and failing that an untrained
-GLPPM of the shipped architecture (its cost is the same; its forecasts are not); the JSON says which.
+The wrapper runs GLPPM through :class:`~sb3_uam.prediction.inference.GLPPMRunner` (its fast CPU path, equal to the
+module to float32 rounding); the JSON's ``forecaster_path`` names the runner used. Without shipped GLPPM weights the
+best available learned forecaster stands in, and failing that an untrained GLPPM of the shipped architecture (its
+cost is the same; its forecasts are not); the JSON says which.
 
     python benchmarks/train_throughput.py --json out.json
 """
@@ -19,9 +22,11 @@ from typing import Any
 
 import numpy as np
 import torch
+import yaml
 
 from sb3_uam.d3qn import D3QN
 from sb3_uam.features import fused_policy_kwargs, make_uam_vec_env
+from sb3_uam.zoo.config import config_path
 
 # stand-ins for GLPPM when its weights are not shipped, closest architecture first
 FALLBACK_ORDER = ("glppm", "series2", "parallel", "lstm", "gru", "mamba")
@@ -51,6 +56,13 @@ def benchmark_forecaster(choice: str = "auto") -> tuple[torch.nn.Module, str]:
     return model, "glppm architecture, untrained (same cost per call as the trained one)"
 
 
+def shipped_hyperparameters() -> dict[str, Any]:
+    """The D3QN values of the ``UAM-v0`` entry of ``sb3_uam/hyperparams/d3qn.yml``: what the shipped agents trained with."""
+    entry = yaml.safe_load(config_path("d3qn").read_text())["UAM-v0"]
+    keys = ("batch_size", "buffer_size", "learning_starts", "train_freq", "gradient_steps", "target_update_interval")
+    return {key: int(entry[key]) for key in keys}
+
+
 def make_agent(state: str, forecaster: Any, args: argparse.Namespace, seed: int) -> D3QN:
     env = make_uam_vec_env(args.n_envs, forecaster=forecaster if state != "current" else "none", seed=seed)
     return D3QN(
@@ -61,7 +73,8 @@ def make_agent(state: str, forecaster: Any, args: argparse.Namespace, seed: int)
         train_freq=args.train_freq,
         batch_size=args.batch_size,
         buffer_size=args.buffer_size,
-        target_update_interval=1000,
+        gradient_steps=args.gradient_steps,
+        target_update_interval=args.target_update_interval,
         seed=seed,
         device="cpu",
     )
@@ -77,11 +90,10 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--rounds", type=int, default=5)
     parser.add_argument("--steps", type=int, default=2000, help="environment steps per round and agent")
-    parser.add_argument("--n-envs", type=int, default=4)
-    parser.add_argument("--train-freq", type=int, default=4)
-    parser.add_argument("--batch-size", type=int, default=64)
-    parser.add_argument("--learning-starts", type=int, default=1000)
-    parser.add_argument("--buffer-size", type=int, default=50_000)
+    parser.add_argument("--n-envs", type=int, default=4, help="as the shipped agents (examples/train_agents.py)")
+    shipped = shipped_hyperparameters()
+    for key, value in shipped.items():  # defaults: the shipped training values; each can be overridden
+        parser.add_argument(f"--{key.replace('_', '-')}", type=int, default=value, help=f"default {value} (d3qn.yml)")
     parser.add_argument("--threads", type=int, default=1)
     parser.add_argument("--forecaster", type=str, default="auto", help="auto, a learned forecaster name, or untrained-glppm")
     parser.add_argument("--json", type=str, default=None)
@@ -98,17 +110,22 @@ def main() -> None:
         for name in order:
             rates[name].append(timed_learn(agents[name], args.steps))
     current, fused = np.array(rates["current"]), np.array(rates["fused"])
+    runner = getattr(agents["fused"].get_env(), "_runner", None)
     result = {
         "current_steps_per_s": float(np.median(current)),
         "fused_glppm_steps_per_s": float(np.median(fused)),
         "ratio": float(np.median(fused / current)),
         "forecaster": note,
+        "forecaster_path": type(runner).__name__ if runner is not None else "module",
         "rounds": args.rounds,
         "steps_per_round": args.steps,
         "n_envs": args.n_envs,
         "train_freq": args.train_freq,
         "batch_size": args.batch_size,
         "learning_starts": args.learning_starts,
+        "buffer_size": args.buffer_size,
+        "gradient_steps": args.gradient_steps,
+        "target_update_interval": args.target_update_interval,
         "torch_threads": args.threads,
         "current_rounds": [round(x, 1) for x in current],
         "fused_rounds": [round(x, 1) for x in fused],
