@@ -56,6 +56,17 @@ def _sector_of(dx: float, dy: float, heading: float, n_sectors: int) -> int:
 
 
 @njit(cache=True)
+def _fold_nearest(sectors: np.ndarray, dx: float, dy: float, heading: float, radius: float, n_sectors: int) -> None:
+    """Fold one offset (dx, dy) [m] into a row of sector distances (/ ``radius``): the nearer one stays."""
+    distance = math.sqrt(dx * dx + dy * dy) / radius
+    if distance >= 1.0:
+        return
+    s = _sector_of(dx, dy, heading, n_sectors)
+    if distance < sectors[s]:
+        sectors[s] = distance
+
+
+@njit(cache=True)
 def _sector_index_kernel(rel: np.ndarray, heading: np.ndarray, n_sectors: int) -> np.ndarray:
     out = np.empty(rel.shape[:2], np.int64)
     for b in range(rel.shape[0]):
@@ -73,13 +84,7 @@ def _sector_distances_kernel(
         for m in range(rel.shape[1]):
             if not valid[b, m]:
                 continue
-            dx, dy = rel[b, m, 0], rel[b, m, 1]
-            distance = math.sqrt(dx * dx + dy * dy) / radius
-            if distance >= 1.0:
-                continue
-            s = _sector_of(dx, dy, heading[b], n_sectors)
-            if distance < out[b, s]:
-                out[b, s] = distance
+            _fold_nearest(out[b], rel[b, m, 0], rel[b, m, 1], heading[b], radius, n_sectors)
     return out
 
 
@@ -230,12 +235,7 @@ def _batch_forecast_state_kernel(
         b = batch_index[i]
         dx = np.float64(final[i, 0]) * tracking_radius - shift[b, 0]
         dy = np.float64(final[i, 1]) * tracking_radius - shift[b, 1]
-        distance = math.sqrt(dx * dx + dy * dy) / radius
-        if distance >= 1.0:
-            continue
-        s = _sector_of(dx, dy, heading[b], n_sectors)
-        if distance < out[b, s]:
-            out[b, s] = distance
+        _fold_nearest(out[b], dx, dy, heading[b], radius, n_sectors)
     result = np.empty((n_obs, n_sectors), np.float32)
     for b in range(n_obs):
         for s in range(n_sectors):
