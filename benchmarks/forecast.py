@@ -19,7 +19,7 @@ from typing import Any
 import torch
 
 from sb3_uam.prediction import FORECASTER_NAMES, generate_dataset, load_forecaster
-from sb3_uam.prediction.inference import GLPPMRunner, final_position_runner
+from sb3_uam.prediction.inference import GLPPMRunner
 from sb3_uam.prediction.models import GlobalAssociationBlock, set_parallel_scan
 
 
@@ -61,8 +61,8 @@ def main() -> None:
                 "ms_b1024": round(time_call(model, tracks, mask, args.seconds, max_calls=50), 3),
             }
             print(label, results[label], flush=True)
-        runner = final_position_runner(model)
-        if isinstance(runner, GLPPMRunner):  # the training wrapper's fast path: the position at t+k, NumPy in and out
+        if GLPPMRunner.supports(model):  # the training wrapper's fast path: the position at t+k, NumPy in and out
+            runner = GLPPMRunner(model)
             tr, ob = tracks.numpy(), mask.numpy() > 0.5
             results[f"{name}@runner"] = {
                 "ms_b16": round(time_call(runner, tr[:16], ob[:16], args.seconds), 4),

@@ -147,4 +147,3 @@ class SamplingPlanner(Controller):
         # lexsort sorts by the last key first: stay inside, then separation, then progress
         order = np.lexsort((score["goal_progress_m"], safety, score["exit_step"]))
         return int(order[-1])
-

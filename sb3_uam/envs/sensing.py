@@ -200,14 +200,13 @@ def _forecast_state_kernel(forecast_xy, scale, uav_velocity, lead_time, heading,
 
     Returns ``(forecast_sectors, nearest_m)``; ``forecast_edge`` (n,) is folded in (pass ones to leave it out).
     """
-    m = forecast_xy.shape[0]
-    offsets = np.empty((1, m, 2))
+    sectors = np.ones(n_sectors)
     nearest = math.inf
-    for i in range(m):
-        offsets[0, i, 0] = forecast_xy[i, 0] * scale - uav_velocity[0] * lead_time
-        offsets[0, i, 1] = forecast_xy[i, 1] * scale - uav_velocity[1] * lead_time
-        nearest = min(nearest, math.hypot(offsets[0, i, 0], offsets[0, i, 1]))
-    sectors = _sector_distances_kernel(offsets, np.ones((1, m), np.bool_), np.array([heading]), radius, n_sectors)[0]
+    for i in range(forecast_xy.shape[0]):
+        dx = forecast_xy[i, 0] * scale - uav_velocity[0] * lead_time
+        dy = forecast_xy[i, 1] * scale - uav_velocity[1] * lead_time
+        nearest = min(nearest, math.hypot(dx, dy))
+        _fold_nearest(sectors, dx, dy, heading, radius, n_sectors)
     for s in range(n_sectors):
         sectors[s] = min(sectors[s], forecast_edge[s])
     return sectors, nearest

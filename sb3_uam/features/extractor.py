@@ -2,8 +2,9 @@
 
 :class:`FusedSectorExtractor` turns the ``Dict`` observation of ``UAM-v0`` into the paper's state
 ``ego (2) | goal (2) | sectors (n) | forecast_sectors (n)``. The forecast sectors come from the frozen forecaster's
-positions at t+k through :func:`sb3_uam.envs.sensing.forecast_sector_distances` (the function the environment's
-reward uses), unless the observation already carries them under ``forecast_sectors`` (added once per step by
+positions at t+k through :func:`sb3_uam.envs.sensing.batch_forecast_sector_distances` (the batched form of
+:func:`~sb3_uam.envs.sensing.forecast_sector_distances`, sharing its sector step with the environment's reward
+kernel), unless the observation already carries them under ``forecast_sectors`` (added once per step by
 :class:`~sb3_uam.features.vec_env.ForecastSectorsVecEnv` and stored in the replay buffer): then the forecaster
 does not run at all.
 """

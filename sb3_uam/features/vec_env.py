@@ -43,8 +43,8 @@ class ForecastSectorsVecEnv(VecEnvWrapper):
     :param venv: vectorised ``UAM-v0`` environments
     :param forecaster: a forecaster name of :mod:`sb3_uam.prediction` or a ``Forecaster`` module (copied, on CPU)
     :param fast: run the forecaster through :func:`~sb3_uam.prediction.inference.final_position_runner` (GLPPM's
-        NumPy path, equal to the module to float32 rounding; other learned forecasters as a TorchScript trace, bit
-        for bit); ``False`` calls the module itself
+        compiled path, equal to the module to float32 rounding; other learned forecasters as a TorchScript trace,
+        bit for bit); ``False`` calls the module itself
     """
 
     def __init__(self, venv: VecEnv, forecaster: str | nn.Module = "glppm", fast: bool = True) -> None:

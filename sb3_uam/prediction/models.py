@@ -110,7 +110,7 @@ class GlobalAssociationBlock(nn.Module):
 
 
 def _rms_norm(norm: RMSNorm, x: torch.Tensor) -> torch.Tensor:
-    """mambapy's ``RMSNorm`` as PyTorch's fused ``rms_norm`` (same formula, one kernel instead of five)."""
+    """mambapy's ``RMSNorm`` through PyTorch's ``rms_norm`` (same formula, one dispatched call instead of five)."""
     weight = getattr(norm, "weight", None)
     return F.rms_norm(x, (x.shape[-1],), weight, norm.eps)
 
