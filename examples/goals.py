@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import json
 
+from sb3_uam.evaluation.stats import format_rate as pct
 from sb3_uam.experiments import REPO_ROOT, RUNS_DIR, write_section
 
 RESULTS = REPO_ROOT / "docs" / "results"
@@ -45,11 +46,6 @@ RUNS = [
         "python -m sb3_uam.evaluate runs/glppm-fused-long/best_model.zip --n 1000 --seed 0",
     ),
 ]
-
-
-def pct(summary: dict, key: str = "success") -> str:
-    lo, hi = summary[f"{key}_ci95"]
-    return f"{100 * summary[f'{key}_rate']:.1f}% [{100 * lo:.1f}, {100 * hi:.1f}]"
 
 
 def investigation_rows() -> list[dict]:

@@ -19,6 +19,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
 from sb3_uam.evaluation import run_flights, summarise  # noqa: E402
+from sb3_uam.evaluation.stats import format_rate  # noqa: E402
 from sb3_uam.experiments import REPO_ROOT, RUNS_DIR, policy_identity, save_json, trained_agents, write_section  # noqa: E402
 
 DENSITIES = (20, 40, 60, 80, 100, 120)
@@ -103,9 +104,7 @@ def main(argv: list[str] | None = None) -> dict:
             cells = []
             for d in args.densities:
                 s = results[name][f"{d:g}@{speed:g}"]
-                cells.append(
-                    f"{100 * s['success_rate']:.1f}% [{100 * s['success_ci95'][0]:.1f}, {100 * s['success_ci95'][1]:.1f}]"
-                )
+                cells.append(format_rate(s))
             rows.append(f"| {name} | {speed:g} | " + " | ".join(cells) + " |")
     text = (
         "## Density and speed stress test (Table 8)\n\n"

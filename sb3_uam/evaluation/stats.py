@@ -40,12 +40,14 @@ def summarise(flights: Sequence[Any]) -> dict[str, Any]:
     return summary
 
 
+def format_rate(summary: dict[str, Any], key: str = "success") -> str:
+    """A summary's ``key`` rate with its 95% interval, e.g. ``95.6% [94.1, 96.7]``."""
+    lo, hi = summary[f"{key}_ci95"]
+    return f"{100 * summary[f'{key}_rate']:.1f}% [{100 * lo:.1f}, {100 * hi:.1f}]"
+
+
 def format_table(rows: dict[str, dict[str, Any]]) -> str:
     """A markdown table of summaries, one row per policy."""
-
-    def pct(summary: dict[str, Any], key: str) -> str:
-        lo, hi = summary[f"{key}_ci95"]
-        return f"{100 * summary[f'{key}_rate']:.1f}% [{100 * lo:.1f}, {100 * hi:.1f}]"
 
     def num(value: float | None, fmt: str) -> str:
         return "-" if value is None or (isinstance(value, float) and math.isnan(value)) else format(value, fmt)
@@ -54,7 +56,7 @@ def format_table(rows: dict[str, dict[str, Any]]) -> str:
     lines = [header, "|" + "---|" * 9]
     for name, s in rows.items():
         lines.append(
-            f"| {name} | {s['n']} | {pct(s, 'success')} | {pct(s, 'collision')} | {pct(s, 'boundary')} | {pct(s, 'timeout')} "
+            f"| {name} | {s['n']} | {format_rate(s, 'success')} | {format_rate(s, 'collision')} | {format_rate(s, 'boundary')} | {format_rate(s, 'timeout')} "
             f"| {num(s['mean_time_to_goal_s'], '.1f')} | {num(s['path_ratio'], '.3f')} | {num(s['near_misses_per_flight'], '.2f')} |"
         )
     return "\n".join(lines)
