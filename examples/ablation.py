@@ -16,7 +16,7 @@ import time
 
 from sb3_uam.agents import AGENTS
 from sb3_uam.evaluation import format_table, run_flights, summarise
-from sb3_uam.experiments import REPO_ROOT, RUNS_DIR, policy_identity, trained_agents, write_section
+from sb3_uam.experiments import REPO_ROOT, RUNS_DIR, policy_identity, save_json, trained_agents, write_section
 
 TABLES = {
     "Table 6 (ablation)": ["d3qn-baseline", "glppm-forecast", "glppm-fused"],
@@ -91,8 +91,7 @@ def main(argv: list[str] | None = None) -> dict:
         summaries[name]["policy"] = policy
         summaries[name]["identity"] = identity
         identities[name] = identity
-        FLIGHTS.parent.mkdir(parents=True, exist_ok=True)
-        FLIGHTS.write_text(json.dumps({"n": args.n, "seed": args.seed, "outcomes": flights, "identities": identities}))
+        save_json(FLIGHTS, {"n": args.n, "seed": args.seed, "outcomes": flights, "identities": identities})
     command = f"python examples/ablation.py --n {args.n} --seed {args.seed} --workers {args.workers}"
     lines = [
         "## Ablation and predictor comparison (Tables 4, 5, 6)",

@@ -17,7 +17,7 @@ import json
 import time
 
 from sb3_uam.evaluation import format_table, run_flights, summarise
-from sb3_uam.experiments import REPO_ROOT, policy_identity, trained_agents, write_section
+from sb3_uam.experiments import REPO_ROOT, policy_identity, save_json, trained_agents, write_section
 
 RESULTS = REPO_ROOT / "docs" / "results" / "high_density.json"
 PLANNERS = REPO_ROOT / "docs" / "results" / "planner_forecasters.json"
@@ -41,8 +41,7 @@ def main(argv: list[str] | None = None) -> dict:
         start = time.time()
         records = run_flights(spec, args.n, args.seed, {"density": args.density}, workers=args.workers)
         rows[name] = {**summarise(records), "policy": spec, "identity": identity, "wall_s": time.time() - start}
-        RESULTS.parent.mkdir(parents=True, exist_ok=True)
-        RESULTS.write_text(json.dumps({"density": args.density, "n": args.n, "seed": args.seed, "rows": rows}, indent=2))
+        save_json(RESULTS, {"density": args.density, "n": args.n, "seed": args.seed, "rows": rows}, indent=2)
     planners = json.loads(PLANNERS.read_text())["results"].get(f"{args.density:g}", {}) if PLANNERS.is_file() else {}
     table = {**rows, **{k: v for k, v in planners.items() if v.get("n") == args.n and v.get("seed") == args.seed}}
     command = f"python examples/high_density.py --agents {' '.join(rows)} --n {args.n} --seed {args.seed}"

@@ -17,7 +17,7 @@ import json
 import time
 
 from sb3_uam.evaluation import format_table, run_flights, summarise
-from sb3_uam.experiments import REPO_ROOT, write_section
+from sb3_uam.experiments import REPO_ROOT, save_json, write_section
 
 RESULTS = REPO_ROOT / "docs" / "results" / "planner_forecasters.json"
 CALIBRATION = REPO_ROOT / "docs" / "results" / "calibration.json"
@@ -45,9 +45,8 @@ def main(argv: list[str] | None = None) -> dict:
             start = time.time()
             rows[policy] = summarise(run_flights(policy, args.n, args.seed, {"density": density}, workers=args.workers))
             rows[policy].update(seed=args.seed, wall_s=time.time() - start)
-            RESULTS.parent.mkdir(parents=True, exist_ok=True)
-            RESULTS.write_text(json.dumps({"results": results}, indent=2))  # after every row: nothing is lost
-    RESULTS.write_text(json.dumps({"results": results}, indent=2))
+            save_json(RESULTS, {"results": results}, indent=2)  # after every row: nothing is lost
+    save_json(RESULTS, {"results": results}, indent=2)  # the rows taken from the calibration file too
     lines = [
         "## The sampling planner with each forecaster",
         "",

@@ -37,12 +37,12 @@ def policy_identity(spec: str) -> str:
     return f"{spec}#{hashlib.sha256(path.read_bytes()).hexdigest()[:16]}"
 
 
-def save_json(path: Path, data: object) -> None:
+def save_json(path: Path, data: object, indent: int | None = None) -> None:
     """Write ``data`` as JSON atomically (a temporary file renamed over ``path``): a killed run leaves the old file or
     the new one, never half of one, so resumable scripts can trust what they read back."""
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_suffix(path.suffix + ".tmp")
-    tmp.write_text(json.dumps(data))
+    tmp.write_text(json.dumps(data, indent=indent))
     tmp.replace(path)
 
 

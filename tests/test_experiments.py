@@ -38,3 +38,5 @@ def test_save_json_replaces_the_file_whole(tmp_path):
     save_json(path, {"b": [1, 2]})
     assert json.loads(path.read_text()) == {"b": [1, 2]}
     assert [p.name for p in path.parent.iterdir()] == ["cells.json"]  # no temporary file left behind
+    save_json(path, {"b": [1, 2]}, indent=2)  # the published result files keep their indented layout
+    assert path.read_text() == json.dumps({"b": [1, 2]}, indent=2)
